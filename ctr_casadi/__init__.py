@@ -1,0 +1,20 @@
+"""ctr_casadi: shapes of externally loaded concentric tube robots, built as CasADi graphs."""
+
+from . import presets
+from .cosserat import CosseratModel
+from .loads import DEFAULT_GRAVITY, Loads
+from .robot import Actuation, Robot, Tube
+from .solution import Solution
+from .solver import SolverSettings
+
+__all__ = [
+    "Actuation",
+    "CosseratModel",
+    "DEFAULT_GRAVITY",
+    "Loads",
+    "Robot",
+    "Solution",
+    "SolverSettings",
+    "Tube",
+    "presets",
+]

@@ -1,0 +1,155 @@
+"""The geometrically exact Cosserat-rod model of externally loaded CTRs (Rucker, Jones & Webster,
+IEEE T-RO 2010), in the Bishop frame of conventions.md. This file holds the physics only; the
+solve is in ``solver.py``.
+
+State along s (one column of the graph's state matrix):
+    y = [s, p (3), R_B (9, column-major), m (3), theta (n), tau (n)]
+with p the backbone position, R_B the Bishop frame, m the internal moment (base frame), theta_i
+the angle of tube i's material frame about z_B and tau_i its torsion. Equations (no pre-torsion,
+constant precurvature, tubes share the bending curvature u = [ux, uy, 0] of the Bishop frame):
+
+    p' = R e3,  R' = R [u]x,  m' = -(R e3) x n(s),
+    [ux, uy] = (sum_i EI_i u*_i + (R^T m)_xy) / sum_i EI_i,   u*_i = k_i [-sin th_i, cos th_i]
+    th_i' = tau_i,  tau_i' = (EI_i / GJ_i) k_i (ux cos th_i + uy sin th_i)
+
+with n(s) known in closed form (layout.py). Shooting unknowns z = [m_xy(0) / sum EI, tau(0)]
+(all in 1/m); residuals = [(R^T (m - M_tip))_xy / EI_1 at l_1, tau_i(l_i) - (tip moment about
+the tube's axis) / GJ_i]. Tube i's torsion is frozen after its tip, so tau_i(l_i) is read at the
+robot tip.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .layout import arc_layout
+from .model import ShapeModel
+
+
+def _skew(v):
+    return ca.vertcat(
+        ca.horzcat(0, -v[2], v[1]),
+        ca.horzcat(v[2], 0, -v[0]),
+        ca.horzcat(-v[1], v[0], 0),
+    )
+
+
+class CosseratModel(ShapeModel):
+    """Exact Cosserat-rod CTR model, RK4 with a fixed number of steps per segment."""
+
+    name = "cosserat"
+
+    def __init__(self, robot, steps_per_segment: int = 40, point_force_slots: int = 2, settings=None):
+        if int(steps_per_segment) != steps_per_segment or steps_per_segment < 1:
+            raise ValueError(f"steps_per_segment must be an integer >= 1, got {steps_per_segment!r}")
+        self.steps_per_segment = int(steps_per_segment)
+        super().__init__(robot, point_force_slots=point_force_slots, settings=settings)
+
+    # --- physics -------------------------------------------------------------------------
+    @property
+    def state_size(self) -> int:
+        return 16 + 2 * self.n_tubes
+
+    def _segment_parameter_size(self) -> int:
+        # present-weighted EI (n), curved-weighted precurvature (n), present-weighted EI/GJ (n),
+        # present (n), n(end) (3), force per length (3), end (1)
+        return 4 * self.n_tubes + 7
+
+    def _rk4_step_function(self) -> ca.Function:
+        """One RK4 step of length h as a small SX Function (called repeatedly from MX)."""
+        n = self.n_tubes
+        y = ca.SX.sym("y", self.state_size)
+        c = ca.SX.sym("c", self._segment_parameter_size())
+        h = ca.SX.sym("h")
+        ei, kappa, ratio, present = c[0:n], c[n : 2 * n], c[2 * n : 3 * n], c[3 * n : 4 * n]
+        force_end, per_length, s_end = c[4 * n : 4 * n + 3], c[4 * n + 3 : 4 * n + 6], c[4 * n + 6]
+        ei_sum = ca.sum1(ei)
+
+        def rhs(x):
+            s, R, m = x[0], ca.reshape(x[4:13], 3, 3), x[13:16]
+            theta, tau = x[16 : 16 + n], x[16 + n : 16 + 2 * n]
+            m_b = R.T @ m
+            # Bishop-frame bending curvature from the moment balance of the present tubes.
+            ux = (ca.dot(ei * kappa, -ca.sin(theta)) + m_b[0]) / ei_sum
+            uy = (ca.dot(ei * kappa, ca.cos(theta)) + m_b[1]) / ei_sum
+            u = ca.vertcat(ux, uy, 0)
+            tangent = R[:, 2]
+            force = force_end + per_length * (s_end - s)
+            dR = R @ _skew(u)
+            dtau = ratio * kappa * (ux * ca.cos(theta) + uy * ca.sin(theta))
+            return ca.vertcat(1, tangent, ca.reshape(dR, 9, 1), -ca.cross(tangent, force), present * tau, dtau)
+
+        k1 = rhs(y)
+        k2 = rhs(y + h / 2 * k1)
+        k3 = rhs(y + h / 2 * k2)
+        k4 = rhs(y + h * k3)
+        y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return ca.Function("cosserat_rk4_step", [y, c, h], [y_next], ["y", "c", "h"], ["y_next"])
+
+    def _layout_function(self) -> ca.Function:
+        """(q, w, p) -> per-segment parameter columns, initial-state data and tip targets (SX)."""
+        n, k = self.n_tubes, self.point_force_slots
+        q, w, p = self._sx_inputs()
+        lay = arc_layout(q, w, p, n, k)
+        tubes = lay.tubes
+        ei, gj = tubes.bending_stiffness, tubes.torsional_stiffness
+        columns = []
+        for seg in lay.segments:
+            columns.append(
+                ca.vertcat(
+                    *[seg.present[i] * ei[i] for i in range(n)],
+                    *[seg.curved[i] * tubes.precurvature[i] for i in range(n)],
+                    *[seg.present[i] * ei[i] / gj[i] for i in range(n)],
+                    *seg.present,
+                    seg.force_at_end,
+                    seg.force_per_length,
+                    seg.end,
+                )
+            )
+        lengths = ca.vertcat(*[seg.length for seg in lay.segments])
+        return ca.Function(
+            "cosserat_layout",
+            [q, w, p],
+            [ca.horzcat(*columns), lengths, ca.vertcat(*ei), ca.vertcat(*gj), lay.tip_moment],
+            ["q", "w", "p"],
+            ["segment_parameters", "segment_lengths", "bending_stiffness", "torsional_stiffness", "tip_moment"],
+        )
+
+    def _build_graph(self) -> ca.Function:
+        n = self.n_tubes
+        step = self._rk4_step_function()
+        steps = step.mapaccum("cosserat_segment", self.steps_per_segment)
+        layout = self._layout_function()
+        z, q, w, p = self._mx_inputs()
+        seg_par, seg_len, ei, gj, tip_moment = layout(q, w, p)
+        alpha, beta = q[0:n], q[n : 2 * n]
+        tau0 = z[2 : 2 + n]
+        ei_total = ca.sum1(ei)
+        m0 = ca.vertcat(z[0] * ei_total, z[1] * ei_total, ca.dot(gj, tau0))
+        y0 = ca.vertcat(0, ca.DM.zeros(3), ca.reshape(ca.DM.eye(3), 9, 1), m0, alpha + beta * tau0, tau0)
+        columns = [y0]
+        y = y0
+        for j in range(seg_par.shape[1]):
+            h = seg_len[j] / self.steps_per_segment
+            ys = steps(y, seg_par[:, j], h)
+            columns.append(ys)
+            y = ys[:, -1]
+        states = ca.horzcat(*columns)
+        R_tip = ca.reshape(y[4:13], 3, 3)
+        moment_error = R_tip.T @ (y[13:16] - tip_moment)
+        tau_tip = y[16 + n : 16 + 2 * n]
+        # Only the robot tip carries a moment; its axial part loads the innermost tube.
+        tau_target = ca.vertcat((R_tip.T @ tip_moment)[2] / gj[0], ca.DM.zeros(n - 1))
+        residual = ca.vertcat(moment_error[0:2] / ei[0], tau_tip - tau_target)
+        return self._graph_function(z, q, w, p, residual, states)
+
+    def _unpack_states(self, states):
+        n = self.n_tubes
+        return {
+            "arc_length": states[0, :],
+            "backbone": states[1:4, :],
+            "frames": states[4:13, :],
+            "internal_moment": states[13:16, :],
+            "twist_angle": states[16 : 16 + n, :],
+            "torsion": states[16 + n : 16 + 2 * n, :],
+        }

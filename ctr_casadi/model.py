@@ -1,0 +1,183 @@
+"""What every shape model shares: its one CasADi graph, input encoding and validation, and the
+path from solved unknowns to a ``Solution``.
+
+A model's graph is ONE CasADi Function
+
+    graph(z, q, w, p) -> (residual, tip_position, tip_rotation, states)
+
+of the unknowns z, the actuation q = [alpha, beta], the load vector w (loads.py) and the tube
+design vector p (robot.Robot.design_vector). The Python solve, the generated C, the batch map, the
+Jacobians and the optimization studies all evaluate this same Function.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .loads import Loads, load_vector_size
+from .robot import TUBE_PARAMETERS, Actuation, Robot
+from .solution import Solution
+from .solver import NewtonSolver, SolverSettings
+
+
+class ShapeModel:
+    """Base class of the models. Subclasses implement ``_build_graph`` and ``_unpack_states``."""
+
+    name = "model"
+
+    def __init__(self, robot: Robot, point_force_slots: int = 2, settings: SolverSettings | None = None):
+        if not isinstance(robot, Robot):
+            raise ValueError(f"robot must be a ctr_casadi.Robot, got {type(robot).__name__}")
+        if int(point_force_slots) != point_force_slots or point_force_slots < 0:
+            raise ValueError(f"point_force_slots must be an integer >= 0, got {point_force_slots!r}")
+        self.robot = robot
+        self.n_tubes = robot.n_tubes
+        self.point_force_slots = int(point_force_slots)
+        self.settings = settings or SolverSettings()
+        self.graph: ca.Function = self._build_graph()
+        self._solver: NewtonSolver | None = None
+
+    # --- graph construction helpers -------------------------------------------------------
+    @property
+    def n_unknowns(self) -> int:
+        return self.graph.size1_in(0)
+
+    @property
+    def load_size(self) -> int:
+        return load_vector_size(self.n_tubes, self.point_force_slots)
+
+    @property
+    def design_size(self) -> int:
+        return len(TUBE_PARAMETERS) * self.n_tubes
+
+    def _sx_inputs(self):
+        return (
+            ca.SX.sym("q", 2 * self.n_tubes),
+            ca.SX.sym("w", self.load_size),
+            ca.SX.sym("p", self.design_size),
+        )
+
+    def _mx_inputs(self, n_unknowns: int | None = None):
+        n_unknowns = self.n_tubes + 2 if n_unknowns is None else n_unknowns
+        return (
+            ca.MX.sym("z", n_unknowns),
+            ca.MX.sym("q", 2 * self.n_tubes),
+            ca.MX.sym("w", self.load_size),
+            ca.MX.sym("p", self.design_size),
+        )
+
+    def _graph_function(self, z, q, w, p, residual, states, extra_outputs=None) -> ca.Function:
+        """Wrap the model's expressions as its graph; tip pose is read off the last state."""
+        unpacked = self._unpack_states(states)
+        tip_position = unpacked["backbone"][:, -1]
+        tip_rotation = ca.reshape(unpacked["frames"][:, -1], 3, 3)
+        names = ["residual", "tip_position", "tip_rotation", "states"]
+        outputs = [residual, tip_position, tip_rotation, states]
+        for key, value in (extra_outputs or {}).items():
+            names.append(key)
+            outputs.append(value)
+        return ca.Function(self.name, [z, q, w, p], outputs, ["z", "q", "w", "p"], names)
+
+    def _build_graph(self) -> ca.Function:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _unpack_states(self, states) -> dict:  # pragma: no cover - abstract
+        """Rows of the state matrix: arc_length, backbone, frames (9), twist_angle, torsion."""
+        raise NotImplementedError
+
+    @property
+    def residual_function(self) -> ca.Function:
+        """residual(z, q, w, p): the graph's first output alone."""
+        if not hasattr(self, "_residual_function"):
+            z, q, w, p = (ca.MX.sym(self.graph.name_in(k), self.graph.sparsity_in(k)) for k in range(4))
+            self._residual_function = ca.Function(
+                self.name + "_residual", [z, q, w, p], [self.graph(z, q, w, p)[0]],
+                ["z", "q", "w", "p"], ["residual"],
+            )
+        return self._residual_function
+
+    @property
+    def solver(self) -> NewtonSolver:
+        if self._solver is None:
+            self._solver = NewtonSolver(self.residual_function, self.settings)
+        return self._solver
+
+    # --- numeric inputs -------------------------------------------------------------------
+    def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):
+        """Validate and encode (actuation, loads, design) as numeric (q, w, p)."""
+        robot = self.robot if robot is None else robot
+        if not isinstance(actuation, Actuation):
+            raise ValueError(f"actuation must be a ctr_casadi.Actuation, got {type(actuation).__name__}")
+        if not isinstance(robot, Robot) or robot.n_tubes != self.n_tubes:
+            raise ValueError(f"robot must be a ctr_casadi.Robot with {self.n_tubes} tubes")
+        loads = Loads() if loads is None else loads
+        if not isinstance(loads, Loads):
+            raise ValueError(f"loads must be a ctr_casadi.Loads or None, got {type(loads).__name__}")
+        actuation.validate_for(robot)
+        loads.validate_for(robot, actuation)
+        return actuation.q, loads.encode(self.n_tubes, self.point_force_slots), robot.design_vector()
+
+    def default_guess(self, q, w, p) -> np.ndarray:
+        """Zero bending moment and zero torsion."""
+        return np.zeros(self.n_unknowns)
+
+    def _check_guess(self, guess) -> np.ndarray:
+        guess = np.asarray(guess, dtype=float).ravel()
+        if guess.size != self.n_unknowns:
+            raise ValueError(f"guess must have length {self.n_unknowns} (model unknowns), got {guess.size}")
+        if not np.all(np.isfinite(guess)):
+            raise ValueError("guess must be finite")
+        return guess
+
+    @staticmethod
+    def untwisted_actuation(q) -> np.ndarray:
+        """The same actuation with every alpha set to alpha_1 (no relative rotation)."""
+        q = np.array(q, dtype=float)
+        n = q.size // 2
+        q[:n] = q[0]
+        return q
+
+    # --- solve ----------------------------------------------------------------------------
+    def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
+        """Solve the shape for one actuation and load (``robot`` overrides the design)."""
+        q, w, p = self.encode(actuation, loads, robot)
+        z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
+        start = time.perf_counter()
+        result = self.solver.solve(q, w, p, z0, easy_q=self.untwisted_actuation(q))
+        elapsed = time.perf_counter() - start
+        return self.solution_from_unknowns(
+            result.unknowns, q, w, p, converged=result.converged, residual_norm=result.residual_norm,
+            iterations=result.iterations, strategy=result.strategy, solve_time_s=elapsed,
+            actuation=actuation, loads=loads,
+        )
+
+    def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
+        """Evaluate the graph at unknowns ``z`` and package the result."""
+        out = self.graph.call({"z": z, "q": q, "w": w, "p": p})
+        states = np.asarray(out["states"])
+        unpacked = self._unpack_states(states)
+        n_points = states.shape[1]
+        extras = {
+            key: np.asarray(out[key])
+            for key in self.graph.name_out()
+            if key not in ("residual", "tip_position", "tip_rotation", "states")
+        }
+        if "residual_norm" not in info:
+            r = np.asarray(out["residual"]).ravel()
+            info["residual_norm"] = float(np.max(np.abs(r))) if r.size else 0.0
+        return Solution(
+            model=self.name,
+            tip_position=np.asarray(out["tip_position"]).ravel(),
+            tip_rotation=np.asarray(out["tip_rotation"]),
+            backbone=np.asarray(unpacked["backbone"]).T,
+            arc_length=np.asarray(unpacked["arc_length"]).ravel(),
+            frames=np.asarray(unpacked["frames"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
+            twist_angle=np.asarray(unpacked["twist_angle"]).T,
+            torsion=np.asarray(unpacked["torsion"]).T,
+            unknowns=np.asarray(z, dtype=float).ravel(),
+            extras=extras,
+            **info,
+        )

@@ -1,0 +1,225 @@
+"""Robot description: tubes, the robot they form, and the actuation applied at their bases.
+
+Everything is SI (m, rad, Pa, kg/m^3). Tubes are numbered innermost first (Python index 0 is
+the paper's tube 1). The frozen dataclasses validate themselves on construction; every
+violation is a ``ValueError`` that names the field and the rule it breaks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+#: Design parameters of one tube, in the order they appear in a model's design vector ``p``.
+TUBE_PARAMETERS = (
+    "inner_diameter",
+    "outer_diameter",
+    "straight_length",
+    "curved_length",
+    "precurvature",
+    "youngs_modulus",
+    "shear_modulus",
+    "density",
+)
+
+
+def _finite(name: str, value: float) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def _vector(name: str, values, length: int | None = None) -> tuple[float, ...]:
+    try:
+        items = list(values)
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of numbers, got {values!r}") from None
+    if length is not None and len(items) != length:
+        raise ValueError(f"{name} must have length {length}, got {len(items)}")
+    return tuple(_finite(f"{name}[{k}]", v) for k, v in enumerate(items))
+
+
+@dataclass(frozen=True)
+class Tube:
+    """One pre-curved superelastic tube: a straight part followed by a curved distal part."""
+
+    inner_diameter: float
+    """Inner diameter ID [m], >= 0 and < outer_diameter (0 makes a solid rod)."""
+    outer_diameter: float
+    """Outer diameter OD [m], > 0."""
+    straight_length: float
+    """Straight length Ls [m], >= 0, from the tube's base to the start of its curvature."""
+    curved_length: float
+    """Curved length Lc [m], >= 0, at the distal end; Ls + Lc must be > 0."""
+    precurvature: float
+    """Constant precurvature kappa* [1/m] over the curved part (any sign, 0 for a straight tube)."""
+    youngs_modulus: float
+    """Young's modulus E [Pa], > 0."""
+    shear_modulus: float
+    """Shear modulus G [Pa], > 0."""
+    density: float = 6450.0
+    """Mass density rho [kg/m^3], >= 0 (NiTi: 6450). Used for self-weight only."""
+
+    def __post_init__(self):
+        for name in TUBE_PARAMETERS:
+            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+        if self.outer_diameter <= 0:
+            raise ValueError(f"outer_diameter must be > 0, got {self.outer_diameter}")
+        if self.inner_diameter < 0:
+            raise ValueError(f"inner_diameter must be >= 0, got {self.inner_diameter}")
+        if self.inner_diameter >= self.outer_diameter:
+            raise ValueError(
+                f"inner_diameter must be < outer_diameter, got ID={self.inner_diameter} "
+                f">= OD={self.outer_diameter}"
+            )
+        for name in ("straight_length", "curved_length"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.length <= 0:
+            raise ValueError("straight_length + curved_length must be > 0 (a tube of zero length)")
+        for name in ("youngs_modulus", "shear_modulus"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.density < 0:
+            raise ValueError(f"density must be >= 0, got {self.density}")
+
+    @property
+    def length(self) -> float:
+        """Total length L = Ls + Lc [m]."""
+        return self.straight_length + self.curved_length
+
+    @property
+    def second_moment(self) -> float:
+        """Area moment of inertia I = pi (OD^4 - ID^4) / 64 [m^4]."""
+        return math.pi * (self.outer_diameter**4 - self.inner_diameter**4) / 64.0
+
+    @property
+    def bending_stiffness(self) -> float:
+        """E I [N m^2]."""
+        return self.youngs_modulus * self.second_moment
+
+    @property
+    def torsional_stiffness(self) -> float:
+        """G J [N m^2], J = 2 I."""
+        return self.shear_modulus * 2.0 * self.second_moment
+
+    @property
+    def area(self) -> float:
+        """Cross-section area [m^2]."""
+        return math.pi * (self.outer_diameter**2 - self.inner_diameter**2) / 4.0
+
+    def parameters(self) -> np.ndarray:
+        """The tube's design parameters in ``TUBE_PARAMETERS`` order."""
+        return np.array([getattr(self, name) for name in TUBE_PARAMETERS])
+
+
+@dataclass(frozen=True)
+class Robot:
+    """Concentric tubes, innermost first. Tube i must fit inside tube i+1."""
+
+    tubes: tuple[Tube, ...]
+    """The tubes, innermost first (index 0 is the paper's tube 1)."""
+
+    def __post_init__(self):
+        tubes = tuple(self.tubes)
+        if len(tubes) == 0:
+            raise ValueError("tubes must contain at least one Tube")
+        for k, tube in enumerate(tubes):
+            if not isinstance(tube, Tube):
+                raise ValueError(f"tubes[{k}] must be a Tube, got {type(tube).__name__}")
+        for k in range(len(tubes) - 1):
+            if tubes[k].outer_diameter >= tubes[k + 1].inner_diameter:
+                raise ValueError(
+                    f"tubes must nest: outer_diameter of tubes[{k}] ({tubes[k].outer_diameter}) "
+                    f"must be < inner_diameter of tubes[{k + 1}] ({tubes[k + 1].inner_diameter})"
+                )
+        object.__setattr__(self, "tubes", tubes)
+
+    @property
+    def n_tubes(self) -> int:
+        return len(self.tubes)
+
+    def design_vector(self) -> np.ndarray:
+        """All tubes' design parameters, tube by tube in ``TUBE_PARAMETERS`` order (8 n values)."""
+        return np.concatenate([tube.parameters() for tube in self.tubes])
+
+    @staticmethod
+    def from_design_vector(p: Sequence[float]) -> "Robot":
+        """The inverse of ``design_vector`` (validates the result)."""
+        p = np.asarray(p, dtype=float).ravel()
+        width = len(TUBE_PARAMETERS)
+        if p.size == 0 or p.size % width:
+            raise ValueError(f"design vector length must be a positive multiple of {width}, got {p.size}")
+        return Robot(tuple(Tube(*p[k : k + width]) for k in range(0, p.size, width)))
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """Base rotations and translations of the tubes (conventions.md).
+
+    The base of tube i is at s = -beta_i; its tip at l_i = L_i - beta_i.
+    """
+
+    alpha: tuple[float, ...]
+    """Rotation alpha_i [rad] applied at the base of each tube (innermost first)."""
+    beta: tuple[float, ...]
+    """Base position beta_i >= 0 [m] of each tube behind the base plate (innermost first)."""
+
+    def __post_init__(self):
+        alpha = _vector("alpha", self.alpha)
+        beta = _vector("beta", self.beta, len(alpha))
+        object.__setattr__(self, "alpha", alpha)
+        object.__setattr__(self, "beta", beta)
+
+    @property
+    def q(self) -> np.ndarray:
+        """The actuation as one vector [alpha_1..alpha_n, beta_1..beta_n]."""
+        return np.array(self.alpha + self.beta)
+
+    @staticmethod
+    def from_q(q: Sequence[float]) -> "Actuation":
+        q = np.asarray(q, dtype=float).ravel()
+        if q.size % 2:
+            raise ValueError(f"actuation vector q must have even length 2n, got {q.size}")
+        n = q.size // 2
+        return Actuation(tuple(q[:n]), tuple(q[n:]))
+
+    def validate_for(self, robot: Robot) -> None:
+        """Raise ``ValueError`` unless this actuation is valid for ``robot`` (conventions.md)."""
+        n = robot.n_tubes
+        if len(self.alpha) != n:
+            raise ValueError(f"alpha must have length {n} (one per tube), got {len(self.alpha)}")
+        if len(self.beta) != n:
+            raise ValueError(f"beta must have length {n} (one per tube), got {len(self.beta)}")
+        b = self.beta
+        if b[-1] < 0:
+            raise ValueError(f"beta must be >= 0, got beta[{n - 1}] = {b[-1]}")
+        for k in range(n - 1):
+            if b[k] < b[k + 1]:
+                raise ValueError(
+                    f"beta must be non-increasing from the innermost tube out "
+                    f"(beta[{k}] >= beta[{k + 1}]), got {b[k]} < {b[k + 1]}"
+                )
+        tips = self.tip_arc_lengths(robot)
+        if tips[-1] <= 0:
+            raise ValueError(
+                f"the outermost tube's tip must lie beyond the base plate: "
+                f"L - beta = {tips[-1]} must be > 0"
+            )
+        for k in range(n - 1):
+            if tips[k] < tips[k + 1]:
+                raise ValueError(
+                    f"tube tips must be non-increasing from the innermost tube out: "
+                    f"L[{k}] - beta[{k}] = {tips[k]} < L[{k + 1}] - beta[{k + 1}] = {tips[k + 1]}"
+                )
+
+    def tip_arc_lengths(self, robot: Robot) -> np.ndarray:
+        """Arc length l_i = L_i - beta_i of each tube's tip [m]."""
+        return np.array([t.length - b for t, b in zip(robot.tubes, self.beta)])

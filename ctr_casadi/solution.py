@@ -1,0 +1,68 @@
+"""The result of one solve, common to every model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Solution:
+    """A solved (or honestly unsolved) robot shape. Arrays are numpy, SI units, base frame."""
+
+    model: str
+    """Name of the model that produced it ("cosserat", "pcs", "pcc", ...)."""
+    tip_position: np.ndarray
+    """(3,) position of the robot tip (the innermost tube's tip) [m]."""
+    tip_rotation: np.ndarray
+    """(3, 3) Bishop frame at the tip; its third column is the tip tangent."""
+    backbone: np.ndarray
+    """(N, 3) points along the exposed backbone, s = 0 first [m]."""
+    arc_length: np.ndarray
+    """(N,) arc length of each backbone point [m]."""
+    frames: np.ndarray
+    """(N, 3, 3) Bishop frame R_B(s) at each backbone point."""
+    twist_angle: np.ndarray
+    """(N, n) angle theta_i(s) of each tube's material frame about z_B [rad] (frozen past its tip)."""
+    torsion: np.ndarray
+    """(N, n) torsion tau_i(s) of each tube [1/m] (frozen past its tip)."""
+    converged: bool
+    """True only if the final residual is finite and below the solver tolerance."""
+    residual_norm: float
+    """Max-abs residual of the final unknowns [1/m]."""
+    iterations: int
+    """Newton iterations, summed over continuation steps."""
+    unknowns: np.ndarray
+    """The solver's unknown vector; pass it as ``guess`` to the next solve."""
+    strategy: str = "newton"
+    """How the solve got there: "newton", "load-continuation", "rotation+load-continuation",
+    "closed-form" (no unknowns), or "failed"."""
+    solve_time_s: float = 0.0
+    """Wall time of the solve [s]."""
+    actuation: object = None
+    loads: object = None
+    extras: dict = field(default_factory=dict)
+    """Model-specific outputs (e.g. PCS corner positions)."""
+
+    @property
+    def tip_tangent(self) -> np.ndarray:
+        return self.tip_rotation[:, 2]
+
+    def tip_error(self, other: "Solution") -> float:
+        """J_e (paper eq. 37): tip distance to ``other`` divided by the exposed length l_1."""
+        return float(np.linalg.norm(self.tip_position - other.tip_position) / self.arc_length[-1])
+
+    def to_dict(self) -> dict:
+        """JSON-friendly summary."""
+        return {
+            "model": self.model,
+            "tip_position": self.tip_position.tolist(),
+            "tip_rotation": self.tip_rotation.tolist(),
+            "converged": bool(self.converged),
+            "residual_norm": float(self.residual_norm),
+            "iterations": int(self.iterations),
+            "strategy": self.strategy,
+            "solve_time_s": float(self.solve_time_s),
+            "unknowns": np.asarray(self.unknowns).tolist(),
+        }
