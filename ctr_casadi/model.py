@@ -100,6 +100,24 @@ class ShapeModel:
         return self._residual_function
 
     @property
+    def shooting_jacobian_function(self) -> ca.Function:
+        """d residual / d z (z, q, w, p), exact (algorithmic differentiation of the graph)."""
+        if not hasattr(self, "_shooting_jacobian_function"):
+            f = self.residual_function
+            z, q, w, p = (ca.MX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(4))
+            self._shooting_jacobian_function = ca.Function(
+                self.name + "_shooting_jacobian", [z, q, w, p], [ca.jacobian(f(z, q, w, p), z)],
+                ["z", "q", "w", "p"], ["jacobian"],
+            )
+        return self._shooting_jacobian_function
+
+    def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:
+        """Smallest singular value of the shooting Jacobian at a solution (-> 0 near a snap)."""
+        q, w, p = self.encode(solution.actuation, solution.loads, robot)
+        jac = np.asarray(self.shooting_jacobian_function(solution.unknowns, q, w, p))
+        return float(np.linalg.svd(jac, compute_uv=False)[-1])
+
+    @property
     def solver(self) -> NewtonSolver:
         if self._solver is None:
             self._solver = NewtonSolver(self.residual_function, self.settings)

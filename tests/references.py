@@ -1,0 +1,55 @@
+"""Closed-form references shared by the tests (one place, as in PyElastica)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def transition_points(robot, actuation) -> np.ndarray:
+    """Sorted tube tips and curvature starts on the exposed robot (numeric)."""
+    tips = actuation.tip_arc_lengths(robot)
+    starts = [max(t.straight_length - b, 0.0) for t, b in zip(robot.tubes, actuation.beta)]
+    return np.unique(np.concatenate([[0.0], tips, starts]))
+
+
+def section_curvatures(robot, actuation):
+    """[(start, end, curvature)] of the unloaded robot with all alpha equal: in each section the
+    curvature is the bending-stiffness-weighted mean of the precurvatures present."""
+    tips = actuation.tip_arc_lengths(robot)
+    points = transition_points(robot, actuation)
+    sections = []
+    for a, b in zip(points[:-1], points[1:]):
+        mid = 0.5 * (a + b)
+        ei = np.array([t.bending_stiffness for t in robot.tubes])
+        present = tips > mid
+        curved = np.array([mid > t.straight_length - beta for t, beta in zip(robot.tubes, actuation.beta)])
+        kappa = np.array([t.precurvature for t in robot.tubes]) * curved
+        sections.append((a, b, float(np.sum(ei * kappa * present) / np.sum(ei * present))))
+    return sections
+
+
+def circular_arc_chain(robot, actuation) -> dict:
+    """Tip position and tangent of the unloaded robot with all alpha equal (planar arcs)."""
+    alpha = actuation.alpha[0]
+    assert np.allclose(actuation.alpha, alpha), "closed form needs all alpha equal"
+    lateral, axial, heading = 0.0, 0.0, 0.0  # in the bending plane; heading from the z axis
+    for a, b, k in section_curvatures(robot, actuation):
+        length = b - a
+        if abs(k) < 1e-14:
+            lateral += length * np.sin(heading)
+            axial += length * np.cos(heading)
+        else:
+            new_heading = heading + k * length
+            lateral += (np.cos(heading) - np.cos(new_heading)) / k
+            axial += (np.sin(new_heading) - np.sin(heading)) / k
+            heading = new_heading
+    # The precurvature at angle theta bends the tangent toward (cos theta, sin theta, 0).
+    direction = np.array([np.cos(alpha), np.sin(alpha), 0.0])
+    tip = lateral * direction + np.array([0.0, 0.0, axial])
+    tangent = np.sin(heading) * direction + np.array([0.0, 0.0, np.cos(heading)])
+    return {"tip_position": tip, "tip_tangent": tangent}
+
+
+def cantilever_tip_deflection(force: float, length: float, bending_stiffness: float) -> float:
+    """Small-deflection cantilever under a transverse tip force: F L^3 / (3 E I)."""
+    return force * length**3 / (3.0 * bending_stiffness)
