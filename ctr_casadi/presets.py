@@ -52,3 +52,23 @@ def table3_loads() -> Loads:
 def demo_actuation() -> Actuation:
     """The actuation of the README demo: alpha = (0, pi/2, pi), beta = (0.12, 0.07, 0.06) m."""
     return Actuation(alpha=(0.0, math.pi / 2, math.pi), beta=(0.12, 0.07, 0.06))
+
+
+# --- the paper's Table 6 actuator paths (issue 5; conversion documented in paths.py) ----------
+def table6_start() -> Actuation:
+    """The common start q_aI = (0, 0, 0.195, 0.115) of the paper's Table 6 paths (Table 5 robot)."""
+    from .paths import TABLE6_START
+
+    return TABLE6_START
+
+
+def table6_path(k: int, stride: int = 1) -> list[Actuation]:
+    """The paper's Table 6 path ``k`` (1..4) on the Table 5 robot, as a list of actuations.
+
+    Every actuator moves by its own increment per sample and stops at its end value (see
+    ``ctr_casadi.paths.table6_actuations`` for the conversion to this project's conventions);
+    ``stride`` keeps every stride-th sample (the start and the end are always kept).
+    """
+    from .paths import table6_actuations
+
+    return table6_actuations(k, stride=stride)
