@@ -147,7 +147,9 @@ def arc_layout(q, w, p, n_tubes: int, point_force_slots: int) -> ArcLayout:
     for j in range(len(points)):
         start, end = bounds[j], bounds[j + 1]
         mid = 0.5 * (start + end)
-        present = [ca.if_else(mid < tips[i], 1, 0) for i in range(n_tubes)]
+        # "<=" only matters for zero-length segments at a tip: they keep the tube ending there,
+        # so that some tube is present on every segment (the innermost tip is the last point).
+        present = [ca.if_else(mid <= tips[i], 1, 0) for i in range(n_tubes)]
         curved = [ca.if_else(mid > curve_starts[i], 1, 0) for i in range(n_tubes)]
         weight = sum(present[i] * tubes.mass_per_length[i] for i in range(n_tubes))
         per_length = distributed + weight * gravity

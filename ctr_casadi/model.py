@@ -138,6 +138,25 @@ class ShapeModel:
         loads.validate_for(robot, actuation)
         return actuation.q, loads.encode(self.n_tubes, self.point_force_slots), robot.design_vector()
 
+    def load_number(self, actuation: Actuation, loads: Loads | None, robot: Robot | None = None) -> float:
+        """How hard the loads bend the robot: sum of |F| l_1^2, |M| l_1 and the distributed load
+        times l_1^3, over the innermost tube's bending stiffness EI_1 (0 for no load)."""
+        robot = self.robot if robot is None else robot
+        if loads is None:
+            return 0.0
+        length = float(actuation.tip_arc_lengths(robot)[0])
+        ei = robot.tubes[0].bending_stiffness
+        forces = [np.linalg.norm(f) for f in loads.tip_forces.values()]
+        forces += [np.linalg.norm(f) for _, f in loads.point_forces]
+        total = sum(forces) * length**2
+        if loads.tip_moment is not None:
+            total += np.linalg.norm(loads.tip_moment) * length
+        per_length = np.linalg.norm(loads.distributed_force) if loads.distributed_force is not None else 0.0
+        if loads.gravity is not None:
+            per_length += np.linalg.norm(loads.gravity) * sum(t.area * t.density for t in robot.tubes)
+        total += per_length * length**3
+        return float(total / ei)
+
     def default_guess(self, q, w, p) -> np.ndarray:
         """Zero bending moment and zero torsion."""
         return np.zeros(self.n_unknowns)
@@ -163,8 +182,9 @@ class ShapeModel:
         """Solve the shape for one actuation and load (``robot`` overrides the design)."""
         q, w, p = self.encode(actuation, loads, robot)
         z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
+        follow_load = guess is None and self.load_number(actuation, loads, robot) > self.settings.cold_start_load_number
         start = time.perf_counter()
-        result = self.solver.solve(q, w, p, z0, easy_q=self.untwisted_actuation(q))
+        result = self.solver.solve(q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load)
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
             result.unknowns, q, w, p, converged=result.converged, residual_norm=result.residual_norm,

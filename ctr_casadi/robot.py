@@ -13,6 +13,10 @@ from typing import Sequence
 
 import numpy as np
 
+#: Two arc lengths closer than this [m] count as equal in the ordering rules of the actuation
+#: (coincident tips are valid; 0.155 - 0.1 and 0.135 - 0.08 differ by round-off only).
+LENGTH_TOLERANCE = 1e-12
+
 #: Design parameters of one tube, in the order they appear in a model's design vector ``p``.
 TUBE_PARAMETERS = (
     "inner_diameter",
@@ -202,7 +206,7 @@ class Actuation:
         if b[-1] < 0:
             raise ValueError(f"beta must be >= 0, got beta[{n - 1}] = {b[-1]}")
         for k in range(n - 1):
-            if b[k] < b[k + 1]:
+            if b[k] < b[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(
                     f"beta must be non-increasing from the innermost tube out "
                     f"(beta[{k}] >= beta[{k + 1}]), got {b[k]} < {b[k + 1]}"
@@ -214,7 +218,7 @@ class Actuation:
                 f"L - beta = {tips[-1]} must be > 0"
             )
         for k in range(n - 1):
-            if tips[k] < tips[k + 1]:
+            if tips[k] < tips[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(
                     f"tube tips must be non-increasing from the innermost tube out: "
                     f"L[{k}] - beta[{k}] = {tips[k]} < L[{k + 1}] - beta[{k + 1}] = {tips[k + 1]}"

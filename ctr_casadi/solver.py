@@ -27,14 +27,22 @@ class SolverSettings:
     continuation: bool = True
     """On failure, continue in the load (then in the tube rotations) from an easier problem."""
     continuation_steps: int = 4
-    """Initial number of equal continuation steps from the easy problem to the real one."""
+    """Initial number of continuation steps from the easy problem to the real one (adapted)."""
+    corrector_max_iter: int = 6
+    """A continuation step whose Newton corrector needs more iterations is rejected and halved."""
+    cold_start_load_number: float = 1.0
+    """Without a guess, loads whose load number (force x l_1^2 / EI_1 summed over the loads,
+    see ``ShapeModel.load_number``) exceeds this are followed from the unloaded robot instead of
+    tried by direct Newton, which can converge there to an unstable (looped) equilibrium."""
     max_continuation_solves: int = 64
     """Cap on rootfinder calls in one continuation (steps are halved on failure)."""
 
     def __post_init__(self):
         if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
             raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
-        for name in ("max_iter", "continuation_steps", "max_continuation_solves"):
+        if not self.cold_start_load_number >= 0:
+            raise ValueError(f"cold_start_load_number must be >= 0, got {self.cold_start_load_number}")
+        for name in ("max_iter", "continuation_steps", "max_continuation_solves", "corrector_max_iter"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
@@ -79,52 +87,79 @@ class NewtonSolver:
         return z, ok, (norm if np.isfinite(norm) else float("inf")), iterations
 
     def _continue(self, z, start, end, p):
-        """Follow (q, w) linearly from ``start`` (solved by ``z``) to ``end``; halve steps on failure."""
+        """Follow (q, w) linearly from ``start`` (solved by ``z``) to ``end``.
+
+        A step is accepted only if its Newton corrector converges within
+        ``corrector_max_iter`` iterations and, once a secant predictor exists, lands close to the
+        prediction (corrector distance <= half the step): a corrector that wanders further has
+        probably jumped to another equilibrium branch. Rejected steps are halved.
+        """
         (q0, w0), (q1, w1) = start, end
         t, dt = 0.0, 1.0 / self.settings.continuation_steps
+        t_prev, z_prev = None, None
         iterations, calls = 0, 0
         while t < 1.0 and calls < self.settings.max_continuation_solves:
             t_next = min(1.0, t + dt)
+            if z_prev is None:
+                z_pred = z
+            else:
+                z_pred = z + (z - z_prev) * (t_next - t) / (t - t_prev)
             q = q0 + t_next * (q1 - q0)
             w = w0 + t_next * (w1 - w0)
-            z_try, ok, _, its = self._newton(z, q, w, p)
+            z_try, ok, _, its = self._newton(z_pred, q, w, p)
             iterations += its
             calls += 1
-            if ok:
-                z, t = z_try, t_next
-                dt = min(2 * dt, 1.0 - t) if t < 1.0 else dt
+            step = np.max(np.abs(z_try - z)) if ok else np.inf
+            wander = np.max(np.abs(z_try - z_pred)) if ok else np.inf
+            close = z_prev is None or wander <= 0.5 * step + 1e-9
+            if ok and its <= self.settings.corrector_max_iter and close:
+                t_prev, z_prev, z, t = t, z, z_try, t_next
+                dt = min(1.5 * dt, 1.0 - t) if t < 1.0 else dt
             else:
                 dt /= 2
         return z, t >= 1.0, iterations
 
-    def solve(self, q, w, p, z0, easy_q=None) -> SolveResult:
-        """Solve from guess ``z0``; ``easy_q`` is an actuation with no relative rotation, used as
-        the start of rotation continuation."""
+    def solve(self, q, w, p, z0, easy_q=None, follow_load: bool = False) -> SolveResult:
+        """Solve from guess ``z0``.
+
+        ``follow_load`` skips the direct Newton attempt and follows the load from the unloaded
+        robot straight away (used for cold starts under large loads, where Newton from the zero
+        guess can converge to an unstable equilibrium). ``easy_q`` is an actuation without relative
+        rotation, the start of rotation continuation when the unloaded robot itself is hard.
+        """
         q, w, p, z0 = (np.asarray(v, dtype=float).ravel() for v in (q, w, p, z0))
-        z, ok, norm, iterations = self._newton(z0, q, w, p)
-        if ok or not self.settings.continuation:
-            return SolveResult(z, ok, norm, iterations, "newton" if ok else "failed")
+        iterations = 0
+        z, norm = z0, float("inf")
+        if not follow_load:
+            z, ok, norm, iterations = self._newton(z0, q, w, p)
+            if ok or not self.settings.continuation:
+                return SolveResult(z, ok, norm, iterations, "newton" if ok else "failed")
+        zero = np.zeros_like(w)
         # 1) continue in the load, from the unloaded robot in the same actuation.
-        z_free, ok_free, _, its = self._newton(z0, q, np.zeros_like(w), p)
+        z_free, ok_free, _, its = self._newton(z0, q, zero, p)
         iterations += its
         strategy = "load-continuation"
         if not ok_free and easy_q is not None:
             # 2) the unloaded robot itself is hard (near a snap): rotate the tubes in from
             # an actuation without relative rotation, where the tubes are untwisted.
             strategy = "rotation+load-continuation"
-            z_easy, ok_easy, _, its = self._newton(z0, easy_q, np.zeros_like(w), p)
+            z_easy, ok_easy, _, its = self._newton(z0, easy_q, zero, p)
             iterations += its
             if ok_easy:
-                zero = np.zeros_like(w)
                 z_free, ok_free, its = self._continue(z_easy, (easy_q, zero), (q, zero), p)
                 iterations += its
         if ok_free:
-            z_cont, ok_cont, its = self._continue(z_free, (q, np.zeros_like(w)), (q, w), p)
+            if not np.any(w):
+                return SolveResult(z_free, True, self._newton(z_free, q, w, p)[2], iterations, strategy)
+            z_cont, ok_cont, its = self._continue(z_free, (q, zero), (q, w), p)
             iterations += its
             if ok_cont:
-                z_final, ok, norm, its = self._newton(z_cont, q, w, p)
+                z_final, ok, norm_final, its = self._newton(z_cont, q, w, p)
                 iterations += its
                 if ok:
-                    return SolveResult(z_final, True, norm, iterations, strategy)
-        # Report the plain Newton attempt honestly as failed.
+                    return SolveResult(z_final, True, norm_final, iterations, strategy)
+        if follow_load:
+            z, _, norm, its = self._newton(z0, q, w, p)
+            iterations += its
+        # Report the failure honestly, with the residual of the plain Newton attempt.
         return SolveResult(z, False, norm, iterations, "failed")

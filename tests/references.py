@@ -53,3 +53,40 @@ def circular_arc_chain(robot, actuation) -> dict:
 def cantilever_tip_deflection(force: float, length: float, bending_stiffness: float) -> float:
     """Small-deflection cantilever under a transverse tip force: F L^3 / (3 E I)."""
     return force * length**3 / (3.0 * bending_stiffness)
+
+
+def elastica_cantilever_tip(force: float, length: float, bending_stiffness: float) -> dict:
+    """Exact large-deflection cantilever (first mode) under a dead tip force perpendicular to the
+    unloaded rod (Timoshenko's elliptic-integral solution). The rod starts along +z, the force
+    acts along +x. Returns the tip position (x, z) and the tip angle phi_L from z.
+
+    With 1 + sin(phi) = 2 k^2 sin^2(psi), 2 k^2 = 1 + sin(phi_L):
+        L sqrt(F/EI) = int_{psi0}^{pi/2} dpsi / sqrt(1 - k^2 sin^2 psi),  sin psi0 = 1/(k sqrt 2)
+        x_tip = sqrt(EI/F) int (2 k^2 sin^2 psi - 1) / sqrt(1 - k^2 sin^2 psi) dpsi
+        z_tip = sqrt(2 EI sin(phi_L) / F)
+    """
+    nodes, weights = np.polynomial.legendre.leggauss(400)
+
+    def integral(integrand, a, b):
+        x = 0.5 * (b - a) * nodes + 0.5 * (b + a)
+        return 0.5 * (b - a) * np.sum(weights * integrand(x))
+
+    def length_of(sin_tip):
+        k = np.sqrt(0.5 * (1 + sin_tip))
+        psi0 = np.arcsin(1 / (k * np.sqrt(2)))
+        return np.sqrt(bending_stiffness / force) * integral(
+            lambda psi: 1 / np.sqrt(1 - k**2 * np.sin(psi) ** 2), psi0, np.pi / 2
+        )
+
+    lo, hi = 0.0, 1.0 - 1e-15
+    for _ in range(200):  # bisection: length_of grows monotonically with the tip angle
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if length_of(mid) < length else (lo, mid)
+    sin_tip = 0.5 * (lo + hi)
+    k = np.sqrt(0.5 * (1 + sin_tip))
+    psi0 = np.arcsin(1 / (k * np.sqrt(2)))
+    x_tip = np.sqrt(bending_stiffness / force) * integral(
+        lambda psi: (2 * k**2 * np.sin(psi) ** 2 - 1) / np.sqrt(1 - k**2 * np.sin(psi) ** 2), psi0, np.pi / 2
+    )
+    z_tip = np.sqrt(2 * bending_stiffness * sin_tip / force)
+    return {"x": float(x_tip), "z": float(z_tip), "tip_angle": float(np.arcsin(sin_tip))}

@@ -1,0 +1,229 @@
+"""The exact Cosserat model against closed forms, its own convergence order, symmetries and the
+global equilibrium of the solved rod."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import ctr_casadi as cc
+
+from .references import cantilever_tip_deflection, circular_arc_chain, elastica_cantilever_tip
+
+TIGHT = cc.SolverSettings(tolerance=1e-12)
+
+
+@pytest.fixture(scope="module")
+def table2():
+    return cc.presets.table2()
+
+
+@pytest.fixture(scope="module")
+def model(table2):
+    return cc.CosseratModel(table2, steps_per_segment=40)
+
+
+@pytest.fixture(scope="module")
+def demo(model):
+    return model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads())
+
+
+def rot_z(angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+@pytest.mark.parametrize(
+    "alpha, beta",
+    [(0.0, (0.12, 0.07, 0.06)), (1.3, (0.15, 0.06, 0.05)), (-2.0, (0.05, 0.05, 0.05)), (0.4, (0.2, 0.1, 0.08))],
+)
+def test_unloaded_equal_alpha_is_chain_of_arcs(model, table2, alpha, beta):
+    actuation = cc.Actuation((alpha,) * 3, beta)
+    sol = model.solve(actuation)
+    ref = circular_arc_chain(table2, actuation)
+    assert sol.converged
+    assert np.linalg.norm(sol.tip_position - ref["tip_position"]) < 1e-9
+    np.testing.assert_allclose(sol.tip_tangent, ref["tip_tangent"], atol=1e-9)
+    assert np.max(np.abs(sol.torsion)) < 1e-12
+    np.testing.assert_allclose(sol.twist_angle, alpha, atol=1e-12)
+
+
+def straight_rod(length=0.1):
+    return cc.Robot((cc.Tube(0.0, 0.5e-3, length, 0.0, 0.0, 70e9, 26e9),))
+
+
+def test_small_tip_force_matches_cantilever():
+    robot = straight_rod()
+    model = cc.CosseratModel(robot, steps_per_segment=40)
+    force = 1e-4
+    sol = model.solve(cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (force, 0, 0)}))
+    expected = cantilever_tip_deflection(force, 0.1, robot.tubes[0].bending_stiffness)
+    assert sol.converged
+    assert sol.tip_position[0] == pytest.approx(expected, rel=5e-3)
+    assert abs(sol.tip_position[1]) < 1e-15
+
+
+def test_large_tip_force_matches_elastica():
+    """F L^2 / EI = 23: far beyond small deflection. Direct Newton from the zero guess converges
+    here to an unstable looped equilibrium; the cold solve must follow the load instead."""
+    robot = straight_rod()
+    model = cc.CosseratModel(robot, steps_per_segment=40)
+    force = 0.5
+    sol = model.solve(cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (force, 0, 0)}))
+    exact = elastica_cantilever_tip(force, 0.1, robot.tubes[0].bending_stiffness)
+    assert sol.converged and sol.residual_norm <= model.settings.tolerance
+    assert sol.strategy == "load-continuation"
+    assert abs(sol.tip_position[0] - exact["x"]) < 1e-6
+    assert abs(sol.tip_position[2] - exact["z"]) < 1e-6
+
+
+def test_fourth_order_convergence(table2):
+    actuation = cc.presets.demo_actuation()
+    loads = cc.presets.table3_loads().scaled(0.5)
+    tips = []
+    for steps in (10, 20, 40, 80):
+        sol = cc.CosseratModel(table2, steps_per_segment=steps, settings=TIGHT).solve(actuation, loads)
+        assert sol.converged
+        tips.append(sol.tip_position)
+    differences = [np.linalg.norm(a - b) for a, b in zip(tips[:-1], tips[1:])]
+    orders = [math.log2(a / b) for a, b in zip(differences[:-1], differences[1:])]
+    assert min(orders) >= 3.5, orders
+
+
+def test_demo_configuration_converges(demo, model):
+    assert demo.converged
+    assert demo.residual_norm <= model.settings.tolerance
+    # Table 3 forces bend the Table 2 robot far over: the tip tangent turns by more than 60 deg.
+    assert demo.tip_tangent[2] < math.cos(math.radians(60))
+
+
+def loaded_solution(model, actuation, loads):
+    sol = model.solve(actuation, loads)
+    assert sol.converged
+    return sol
+
+
+def mapped_unknowns(z, linear):
+    """Unknowns [m_xy(0)/EI, tau(0)] under a map of the base frame (rotation or mirror about z)."""
+    z = np.array(z)
+    z[0:2] = linear[0:2, 0:2] @ z[0:2] * (1 if np.linalg.det(linear) > 0 else -1)
+    if np.linalg.det(linear) < 0:
+        z[2:] = -z[2:]
+    return z
+
+
+@settings(max_examples=4, deadline=None)
+@given(angle=st.floats(-math.pi, math.pi))
+def test_rotation_symmetry(model, demo, angle):
+    base = cc.presets.demo_actuation()
+    loads = cc.presets.table3_loads()
+    R = rot_z(angle)
+    rotated_loads = cc.Loads(tip_forces={i: tuple(R @ f) for i, f in loads.tip_forces.items()})
+    actuation = cc.Actuation(tuple(a + angle for a in base.alpha), base.beta)
+    sol = model.solve(actuation, rotated_loads, guess=mapped_unknowns(demo.unknowns, R))
+    assert sol.converged
+    np.testing.assert_allclose(sol.tip_position, R @ demo.tip_position, atol=1e-10)
+    np.testing.assert_allclose(sol.torsion, demo.torsion, atol=1e-8)
+    np.testing.assert_allclose(sol.unknowns, mapped_unknowns(demo.unknowns, R), atol=1e-8)
+
+
+def test_mirror_symmetry(model, demo):
+    base = cc.presets.demo_actuation()
+    S = np.diag([1.0, -1.0, 1.0])
+    loads = cc.presets.table3_loads()
+    mirrored = cc.Loads(tip_forces={i: tuple(S @ f) for i, f in loads.tip_forces.items()})
+    sol = model.solve(cc.Actuation(tuple(-a for a in base.alpha), base.beta), mirrored)
+    assert sol.converged
+    np.testing.assert_allclose(sol.unknowns, mapped_unknowns(demo.unknowns, S), atol=1e-8)
+    np.testing.assert_allclose(sol.tip_position, S @ demo.tip_position, atol=1e-10)
+    np.testing.assert_allclose(sol.torsion, -demo.torsion, atol=1e-8)
+
+
+def point_on_backbone(sol, s):
+    k = int(np.argmin(np.abs(sol.arc_length - s)))
+    assert abs(sol.arc_length[k] - s) < 1e-12
+    return sol.backbone[k]
+
+
+def test_global_equilibrium_point_loads(table2):
+    model = cc.CosseratModel(table2, steps_per_segment=40, settings=TIGHT)
+    actuation = cc.Actuation((0.3, 2.0, -1.0), (0.13, 0.07, 0.05))
+    loads = cc.Loads(
+        tip_forces={0: (0.02, -0.05, -0.1), 1: (0.0, 0.1, 0.0), 2: (-0.2, 0.0, 0.03)},
+        tip_moment=(0.001, -0.002, 0.0005),
+        point_forces=[(0.031, (0.05, 0.02, 0.0)), (0.1, (0.0, -0.04, 0.01))],
+    )
+    sol = model.solve(actuation, loads)
+    assert sol.converged
+    tips = actuation.tip_arc_lengths(table2)
+    moment = np.array(loads.tip_moment)
+    for i, force in loads.tip_forces.items():
+        moment += np.cross(point_on_backbone(sol, tips[i]), force)
+    for s, force in loads.point_forces:
+        moment += np.cross(point_on_backbone(sol, s), force)
+    states = np.asarray(model.graph.call({"z": sol.unknowns, "q": actuation.q,
+                                          "w": loads.encode(3, 2), "p": table2.design_vector()})["states"])
+    base_moment = states[13:16, 0]
+    scale = np.linalg.norm(moment)
+    assert np.linalg.norm(base_moment - moment) <= 1e-9 * scale
+    # The tip moment is carried at the tip itself (the distal boundary condition).
+    np.testing.assert_allclose(states[13:16, -1], loads.tip_moment, atol=1e-12)
+
+
+def test_distributed_load_and_gravity_balance(table2):
+    """Moment balance with distributed loads needs a quadrature of p x f; Simpson's rule on the
+    RK4 nodes is exact to O(h^4), so the balance is checked at the quadrature's own accuracy."""
+    model = cc.CosseratModel(table2, steps_per_segment=40, settings=TIGHT)
+    actuation = cc.Actuation((0.0, 1.0, 2.0), (0.12, 0.07, 0.06))
+    loads = cc.Loads(distributed_force=(0.0, 0.3, 0.0), gravity=(0.0, -9.81, 0.0))
+    sol = model.solve(actuation, loads)
+    assert sol.converged
+    q, w, p = model.encode(actuation, loads)
+    states = np.asarray(model.graph.call({"z": sol.unknowns, "q": q, "w": w, "p": p})["states"])
+    s, pos = states[0], states[1:4].T
+    tips = actuation.tip_arc_lengths(table2)
+    mass = np.array([t.area * t.density for t in table2.tubes])
+    moment = np.zeros(3)
+    for a in range(0, len(s) - 1):
+        b = a + 1
+        if s[b] - s[a] <= 0:
+            continue
+        mid_s = 0.5 * (s[a] + s[b])
+        weight = np.sum(mass * (tips > mid_s))
+        f = np.array([0.0, 0.3, 0.0]) + weight * np.array([0.0, -9.81, 0.0])
+        moment += (s[b] - s[a]) * np.cross(0.5 * (pos[a] + pos[b]), f)  # trapezoid on p
+    assert np.linalg.norm(states[13:16, 0] - moment) <= 1e-5 * np.linalg.norm(moment)
+
+
+def test_non_converging_solve_is_reported(table2, demo):
+    model = cc.CosseratModel(table2, steps_per_segment=10,
+                             settings=cc.SolverSettings(max_iter=1, continuation=False))
+    sol = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads())
+    assert not sol.converged
+    assert sol.residual_norm > model.settings.tolerance
+    assert sol.strategy == "failed"
+
+
+def test_bad_guess_and_inputs(model):
+    with pytest.raises(ValueError, match="guess must have length 5"):
+        model.solve(cc.presets.demo_actuation(), guess=[0.0, 0.0])
+    with pytest.raises(ValueError, match="guess must be finite"):
+        model.solve(cc.presets.demo_actuation(), guess=[0.0, float("nan"), 0, 0, 0])
+    with pytest.raises(ValueError, match="steps_per_segment"):
+        cc.CosseratModel(cc.presets.table2(), steps_per_segment=0)
+    with pytest.raises(ValueError, match="point_forces has 3 entries"):
+        model.solve(cc.presets.demo_actuation(), cc.Loads(point_forces=[(0.01, (0, 0, 0))] * 3))
+
+
+def test_graph_takes_design_parameters(table2):
+    """One graph for every design: a changed precurvature is an input, not a rebuild."""
+    model = cc.CosseratModel(table2, steps_per_segment=20)
+    actuation = cc.Actuation((0.0,) * 3, (0.12, 0.07, 0.06))
+    tubes = list(table2.tubes)
+    tubes[0] = cc.Tube(**{**tubes[0].__dict__, "precurvature": 12.0})
+    other = cc.Robot(tuple(tubes))
+    sol = model.solve(actuation, robot=other)
+    ref = circular_arc_chain(other, actuation)
+    assert sol.converged
+    assert np.linalg.norm(sol.tip_position - ref["tip_position"]) < 1e-8

@@ -1,0 +1,128 @@
+"""Robot description and load validation: every invalid input is a ValueError naming the field."""
+
+import math
+
+import numpy as np
+import pytest
+
+import ctr_casadi as cc
+
+MM = 1e-3
+
+
+def tube(**overrides):
+    values = dict(
+        inner_diameter=0.4 * MM, outer_diameter=0.5 * MM, straight_length=0.1, curved_length=0.05,
+        precurvature=5.0, youngs_modulus=70e9, shear_modulus=26e9,
+    )
+    values.update(overrides)
+    return cc.Tube(**values)
+
+
+def test_presets_are_in_si_units():
+    robot = cc.presets.table2()
+    assert robot.n_tubes == 3
+    inner = robot.tubes[0]
+    assert inner.inner_diameter == pytest.approx(0.385e-3)
+    assert inner.outer_diameter == pytest.approx(0.515e-3)
+    assert inner.straight_length == pytest.approx(0.165)
+    assert inner.curved_length == pytest.approx(0.100)
+    assert inner.youngs_modulus == pytest.approx(70e9)
+    assert inner.shear_modulus == pytest.approx(26.31e9)
+    assert inner.second_moment == pytest.approx(math.pi * (0.515e-3**4 - 0.385e-3**4) / 64)
+    assert inner.torsional_stiffness == pytest.approx(2 * 26.31e9 * inner.second_moment)
+    assert cc.presets.table5().n_tubes == 2
+
+
+def test_design_vector_round_trip():
+    robot = cc.presets.table2()
+    assert cc.Robot.from_design_vector(robot.design_vector()) == robot
+
+
+@pytest.mark.parametrize(
+    "overrides, field",
+    [
+        (dict(outer_diameter=0.0), "outer_diameter"),
+        (dict(outer_diameter=-1e-3), "outer_diameter"),
+        (dict(inner_diameter=-1e-4), "inner_diameter"),
+        (dict(inner_diameter=0.5 * MM), "inner_diameter"),
+        (dict(inner_diameter=0.6 * MM), "inner_diameter"),
+        (dict(straight_length=-0.01), "straight_length"),
+        (dict(curved_length=-0.01), "curved_length"),
+        (dict(straight_length=0.0, curved_length=0.0), "zero length"),
+        (dict(youngs_modulus=0.0), "youngs_modulus"),
+        (dict(shear_modulus=-1.0), "shear_modulus"),
+        (dict(density=-1.0), "density"),
+        (dict(precurvature=float("nan")), "precurvature"),
+        (dict(youngs_modulus=float("inf")), "youngs_modulus"),
+        (dict(straight_length=float("nan")), "straight_length"),
+        (dict(precurvature="abc"), "precurvature"),
+    ],
+)
+def test_invalid_tube(overrides, field):
+    with pytest.raises(ValueError, match=field):
+        tube(**overrides)
+
+
+def test_tubes_must_nest():
+    with pytest.raises(ValueError, match="nest"):
+        cc.Robot((tube(), tube()))
+    with pytest.raises(ValueError, match="at least one"):
+        cc.Robot(())
+
+
+def test_actuation_rules():
+    robot = cc.presets.table2()
+    good = cc.presets.demo_actuation()
+    good.validate_for(robot)
+    cases = [
+        (cc.Actuation((0, 0), (0.1, 0.05)), "alpha must have length 3"),
+        (cc.Actuation((0, 0, 0), (0.12, 0.13, 0.06)), "beta must be non-increasing"),
+        (cc.Actuation((0, 0, 0), (0.12, 0.07, -0.01)), "beta must be >= 0"),
+        (cc.Actuation((0, 0, 0), (0.2, 0.07, 0.06)), "tube tips must be non-increasing"),
+        (cc.Actuation((0, 0, 0), (0.2, 0.16, 0.14)), "outermost tube's tip"),
+    ]
+    for actuation, message in cases:
+        with pytest.raises(ValueError, match=message):
+            actuation.validate_for(robot)
+    with pytest.raises(ValueError, match="beta must have length 3"):
+        cc.Actuation((0, 0, 0), (0.1, 0.05))
+    with pytest.raises(ValueError, match="alpha"):
+        cc.Actuation((0, float("nan"), 0), (0.12, 0.07, 0.06))
+    with pytest.raises(ValueError, match="beta"):
+        cc.Actuation((0, 0, 0), (0.12, float("inf"), 0.06))
+
+
+def test_load_rules():
+    robot = cc.presets.table2()
+    actuation = cc.presets.demo_actuation()
+    with pytest.raises(ValueError, match="tip_forces names tube 3"):
+        cc.Loads(tip_forces={3: (0, 0, 1)}).validate_for(robot, actuation)
+    with pytest.raises(ValueError, match="point_forces.*outside the exposed robot"):
+        cc.Loads(point_forces=[(0.2, (0, 0, 1))]).validate_for(robot, actuation)
+    with pytest.raises(ValueError, match="point_forces.*outside the exposed robot"):
+        cc.Loads(point_forces=[(-0.01, (0, 0, 1))]).validate_for(robot, actuation)
+    with pytest.raises(ValueError, match="tip_moment"):
+        cc.Loads(tip_moment=(0, float("nan"), 0))
+    with pytest.raises(ValueError, match="distributed_force must have length 3"):
+        cc.Loads(distributed_force=(1, 2))
+    with pytest.raises(ValueError, match="gravity"):
+        cc.Loads(gravity=(0, 0, float("inf")))
+    with pytest.raises(ValueError, match="tip_forces keys"):
+        cc.Loads(tip_forces={"a": (0, 0, 1)})
+
+
+def test_load_vector_layout():
+    loads = cc.Loads(
+        tip_forces={1: (1, 2, 3)}, tip_moment=(4, 5, 6), point_forces=[(0.05, (7, 8, 9))],
+        distributed_force=(10, 11, 12), gravity=(13, 14, 15),
+    )
+    w = loads.encode(3, 2)
+    assert w.shape == (3 * 3 + 3 + 8 + 6,)
+    np.testing.assert_array_equal(w[3:6], [1, 2, 3])
+    np.testing.assert_array_equal(w[9:12], [4, 5, 6])
+    np.testing.assert_array_equal(w[12:16], [0.05, 7, 8, 9])
+    np.testing.assert_array_equal(w[16:20], 0)
+    np.testing.assert_array_equal(w[20:], [10, 11, 12, 13, 14, 15])
+    with pytest.raises(ValueError, match="point_force_slots"):
+        loads.encode(3, 0)
