@@ -1,0 +1,67 @@
+"""The ctr-casadi command line: JSON output, and one clear line for bad input."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ctr_casadi.cli import main
+
+SOLVE = ["solve", "--robot", "table2", "--alpha", "0", "1.5708", "3.1416", "--beta", "0.12", "0.07", "0.06"]
+TABLE3 = ["--tip-force", "0", "0", "0", "-0.1", "--tip-force", "1", "0", "0.1", "0", "--tip-force", "2", "-0.2", "0", "0"]
+
+
+def test_solve_json(capsys):
+    assert main(SOLVE + TABLE3 + ["--json", "--steps", "20"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("tip_position", "converged", "residual_norm", "iterations", "solve_time_s"):
+        assert key in out
+    assert out["converged"] is True and len(out["tip_position"]) == 3
+
+
+def test_entry_point_runs_as_a_program():
+    result = subprocess.run(
+        [sys.executable, "-m", "ctr_casadi.cli"] + SOLVE + ["--json", "--steps", "10"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["converged"] is True
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (SOLVE[:-1], "beta must have length 3"),
+        (SOLVE + ["--tip-force", "7", "0", "0", "1"], "tip_forces names tube 7"),
+        (SOLVE + ["--tip-force", "x", "0", "0", "1"], "TUBE must be a tube index"),
+        (SOLVE + ["--point-force", "0.5", "0", "0", "1"], "outside the exposed robot"),
+        (SOLVE + ["--gravity", "1", "2"], "--gravity takes no value or 3 values"),
+        (["solve", "--robot", "table9", "--alpha", "0", "--beta", "0"], "--robot must be one of"),
+        (["solve", "--alpha", "0", "nan", "0", "--beta", "0.12", "0.07", "0.06"], "finite"),
+        (["solve", "--alpha", "0", "0", "0", "--beta", "0.12", "0.13", "0.06"], "beta must be non-increasing"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_input_is_one_line(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_non_converged_exit_status(capsys, monkeypatch):
+    import ctr_casadi.cli as cli
+    from ctr_casadi.solver import SolverSettings
+
+    real = cli.make_model
+
+    def impatient(args, robot):
+        model = real(args, robot)
+        model.settings = SolverSettings(max_iter=1, continuation=False)
+        model._solver = None
+        return model
+
+    monkeypatch.setattr(cli, "make_model", impatient)
+    assert main(SOLVE + TABLE3 + ["--json", "--steps", "10"]) == 1
+    assert json.loads(capsys.readouterr().out)["converged"] is False
