@@ -3,6 +3,7 @@
 from . import presets
 from .cosserat import CosseratModel
 from .loads import DEFAULT_GRAVITY, Loads
+from .paths import PathResult, PathSettings, follow_path
 from .robot import Actuation, Robot, Tube
 from .solution import Solution
 from .solver import SolverSettings
@@ -12,6 +13,9 @@ __all__ = [
     "CosseratModel",
     "DEFAULT_GRAVITY",
     "Loads",
+    "PathResult",
+    "PathSettings",
+    "follow_path",
     "Robot",
     "Solution",
     "SolverSettings",

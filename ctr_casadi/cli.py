@@ -160,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.add_argument("--plot", help="write a backbone PNG")
     solve.set_defaults(run=_run_solve)
+    from .paths import add_path_parser  # the `path` subcommand (issue 5)
+
+    add_path_parser(sub)
     return parser
 
 

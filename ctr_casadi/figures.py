@@ -83,15 +83,17 @@ def _sphere(ax, centre, radius, color) -> None:
 
 def plot_backbones(
     solutions: Solution | Sequence[Solution],
-    robot: Robot | None = None,
+    path=None,
     *,
+    robot: Robot | None = None,
     labels: Sequence[str] | None = None,
     reference: Solution | None = None,
     projection: str = "3d",
     ax=None,
     title: str | None = None,
 ) -> Figure:
-    """Backbones of ``solutions`` overlaid, in mm, with equal axis scaling.
+    """Backbones of ``solutions`` overlaid, in mm, with equal axis scaling; written to ``path``
+    if given (``save_figure``). Returns the figure.
 
     With ``robot`` each tube's exposed part is drawn thicker the further out the tube is. With
     ``reference`` (drawn in black) every solution's tip gets a sphere (``projection="3d"``) or a
@@ -156,6 +158,8 @@ def plot_backbones(
     ax.legend(fontsize=7, loc="upper left")
     if title:
         ax.set_title(title, fontsize=9)
+    if path is not None:
+        save_figure(fig, path)
     return fig
 
 

@@ -240,12 +240,17 @@ class PathResult:
                 sol = step.solution
                 proximal, distal = tube_torsions(sol)
                 writer.writerow(
-                    [step.index, repr(step.path_s), *map(repr, sol.actuation.q), *map(repr, sol.tip_position),
-                     int(sol.converged), repr(sol.residual_norm), sol.iterations, repr(sol.solve_time_s),
-                     sol.strategy, int(step.warm_started), repr(step.stability_margin), step.jacobian_det_sign,
-                     repr(step.unknowns_jump), int(step.snap), ";".join(step.snap_reasons),
-                     *map(repr, proximal), *map(repr, distal)]
+                    [step.index, _num(step.path_s), *map(_num, sol.actuation.q), *map(_num, sol.tip_position),
+                     int(sol.converged), _num(sol.residual_norm), sol.iterations, _num(sol.solve_time_s),
+                     sol.strategy, int(step.warm_started), _num(step.stability_margin), step.jacobian_det_sign,
+                     _num(step.unknowns_jump), int(step.snap), ";".join(step.snap_reasons),
+                     *map(_num, proximal), *map(_num, distal)]
                 )
+
+
+def _num(value) -> str:
+    """A float as the shortest text that reads back to the same double."""
+    return repr(float(value))
 
 
 def tube_torsions(solution: Solution, robot: Robot | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -354,6 +359,11 @@ class TextProgressBar:
         self.start = time.perf_counter()
 
     def update(self, done: int, note: str = "") -> None:
+        """Redraw (only when the shown percentage changes, a note appears, or at the end)."""
+        percent = int(100 * done / max(self.total, 1))
+        if percent == getattr(self, "_percent", None) and not note and done < self.total:
+            return
+        self._percent = percent
         filled = int(self.width * done / max(self.total, 1))
         elapsed = time.perf_counter() - self.start
         bar = "#" * filled + "." * (self.width - filled)
@@ -365,23 +375,6 @@ class TextProgressBar:
 
 #: Paths with more steps than this get a progress bar on stderr.
 PROGRESS_MIN_STEPS = 20
-
-
-def make_model(name: str, robot: Robot, steps_per_segment: int = 40, pieces_per_section: int = 5):
-    """Build a model by CLI name ("cosserat", "pcs", "pcc"); PCS/PCC are imported lazily."""
-    if name == "cosserat":
-        from .cosserat import CosseratModel
-
-        return CosseratModel(robot, steps_per_segment=steps_per_segment)
-    if name == "pcs":
-        from .pcs import PCSModel
-
-        return PCSModel(robot, pieces_per_section=pieces_per_section)
-    if name == "pcc":
-        from .pcc import PCCModel
-
-        return PCCModel(robot)
-    raise ValueError(f"model must be one of cosserat, pcs, pcc, got {name!r}")
 
 
 def _preset_path(name: str, stride: int):
@@ -398,6 +391,7 @@ def _preset_path(name: str, stride: int):
 
 def add_path_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``path`` subcommand to an argparse subparsers object; returns its parser."""
+    from .cli import _add_load_arguments, add_model_arguments
     from .rerun_logging import add_rerun_arguments
 
     parser = subparsers.add_parser(
@@ -406,37 +400,34 @@ def add_path_parser(subparsers) -> argparse.ArgumentParser:
         description="Solve a sequence of actuations with warm starts and flag snaps.",
     )
     parser.add_argument("--preset", required=True, help="table6-1 .. table6-4 (the paper's Table 6 paths)")
-    parser.add_argument("--model", default="cosserat", choices=("cosserat", "pcs", "pcc"), help="shape model")
-    parser.add_argument("--steps-per-segment", type=int, default=40, help="RK4 steps per segment (cosserat)")
-    parser.add_argument("--pieces-per-section", type=int, default=5, help="pieces per section (pcs)")
     parser.add_argument("--stride", type=int, default=1, help="keep every stride-th sample of the path")
-    parser.add_argument("--tip-force", type=float, nargs=3, metavar=("FX", "FY", "FZ"),
-                        help="force [N] at the robot tip (innermost tube), base frame")
-    parser.add_argument("--gravity", action="store_true", help="include self-weight (g along -y)")
+    add_model_arguments(parser)
+    _add_load_arguments(parser)
     parser.add_argument("--cold", action="store_true", help="do not warm-start (every step from the cold guess)")
     parser.add_argument("--csv", help="write one row per step to this CSV file")
     parser.add_argument("--plot", help="write an overview figure (shapes, tip trajectory, solver statistics) to this PNG")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_rerun_arguments(parser)
-    parser.set_defaults(handler=run_path)
+    parser.set_defaults(run=run_path)
     return parser
 
 
 def run_path(args) -> int:
     """Run the ``path`` subcommand; returns the exit code (0 only if every step converged)."""
-    from .loads import DEFAULT_GRAVITY
-    from .rerun_logging import RerunLogger, sink_from_args
+    from .cli import _loads_from, make_model
+    from .rerun_logging import RerunLogger, sink_from_args, wait_for_viewer
 
     try:
         robot, actuations = _preset_path(args.preset, args.stride)
-        model = make_model(args.model, robot, args.steps_per_segment, args.pieces_per_section)
-        loads = Loads(
-            tip_forces={0: tuple(args.tip_force)} if args.tip_force else None,
-            gravity=DEFAULT_GRAVITY if args.gravity else None,
-        )
+        loads = _loads_from(args)
+        for actuation in actuations:
+            loads.validate_for(robot, actuation)
         sink = sink_from_args(args)
+        if args.plot and not str(args.plot).lower().endswith((".png", ".pdf", ".svg")):
+            raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
+        model = make_model(args, robot)
     except (ValueError, ImportError) as error:
-        print(f"ctr-casadi path: error: {error}", file=sys.stderr)
+        print(f"ctr-casadi: error: {error}", file=sys.stderr)
         return 2
     logger = RerunLogger(robot, sink) if sink is not None else None
     bar = None
@@ -451,6 +442,8 @@ def run_path(args) -> int:
 
     result = follow_path(model, actuations, loads, settings=PathSettings(warm_start=not args.cold), on_step=on_step)
     if logger is not None:
+        if sink.kind == "serve":
+            wait_for_viewer(logger.server_uri)
         logger.close()
     if args.csv:
         result.write_csv(args.csv)
@@ -465,6 +458,6 @@ def run_path(args) -> int:
         f"snaps at steps {result.snaps if result.snaps else 'none'}"
     )
     if failed:
-        print(f"ctr-casadi path: error: {len(failed)} steps did not converge (first: {failed[0]})", file=sys.stderr)
+        print(f"ctr-casadi: error: {len(failed)} steps did not converge (first: {failed[0]})", file=sys.stderr)
         return 1
     return 0
