@@ -4,6 +4,8 @@ from . import presets
 from .cosserat import CosseratModel
 from .loads import DEFAULT_GRAVITY, Loads
 from .paths import PathResult, PathSettings, follow_path
+from .pcc import PCCModel
+from .pcs import PCSModel
 from .robot import Actuation, Robot, Tube
 from .solution import Solution
 from .solver import SolverSettings
@@ -15,6 +17,8 @@ __all__ = [
     "Loads",
     "PathResult",
     "PathSettings",
+    "PCCModel",
+    "PCSModel",
     "follow_path",
     "Robot",
     "Solution",

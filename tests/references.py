@@ -90,3 +90,54 @@ def elastica_cantilever_tip(force: float, length: float, bending_stiffness: floa
     )
     z_tip = np.sqrt(2 * bending_stiffness * sin_tip / force)
     return {"x": float(x_tip), "z": float(z_tip), "tip_angle": float(np.arcsin(sin_tip))}
+
+
+def skew(v) -> np.ndarray:
+    """Cross-product matrix [v]x."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def matrix_exponential(a) -> np.ndarray:
+    """exp(a) by scaling and squaring of a 30-term Taylor series (numpy only, ~1e-16 relative)."""
+    a = np.asarray(a, dtype=float)
+    squarings = max(0, int(np.ceil(np.log2(max(np.linalg.norm(a, 1), 1e-300)))) + 1)
+    scaled = a / 2.0**squarings
+    result, term = np.eye(a.shape[0]), np.eye(a.shape[0])
+    for k in range(1, 30):
+        term = term @ scaled / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
+def constant_strain_arc(u, length: float):
+    """(rotation, displacement) of a rod piece of constant strain u (3,) over ``length``, in the
+    frame of its start: the exponential of the twist [[u]x, e3; 0, 0] (no shear, no stretch)."""
+    twist = np.zeros((4, 4))
+    twist[:3, :3] = skew(np.asarray(u, dtype=float))
+    twist[2, 3] = 1.0
+    g = matrix_exponential(twist * length)
+    return g[:3, :3], g[:3, 3]
+
+
+def torsionally_rigid_chain(robot, actuation) -> dict:
+    """Tip pose of the unloaded, torsionally rigid robot (theta_i = alpha_i): each section is an arc
+    whose curvature vector is the bending-stiffness-weighted mean of the precurvature vectors
+    present, u = sum EI_i k_i [-sin a_i, cos a_i, 0] / sum EI_i (the PCC model of the paper)."""
+    tips = actuation.tip_arc_lengths(robot)
+    points = transition_points(robot, actuation)
+    ei = np.array([t.bending_stiffness for t in robot.tubes])
+    alpha = np.asarray(actuation.alpha)
+    rotation, position = np.eye(3), np.zeros(3)
+    for a, b in zip(points[:-1], points[1:]):
+        mid = 0.5 * (a + b)
+        present = tips > mid
+        curved = np.array([mid > t.straight_length - beta for t, beta in zip(robot.tubes, actuation.beta)])
+        kappa = np.array([t.precurvature for t in robot.tubes]) * curved * present
+        u = np.array([np.sum(ei * kappa * -np.sin(alpha)), np.sum(ei * kappa * np.cos(alpha)), 0.0])
+        u /= np.sum(ei * present)
+        piece_rotation, piece_displacement = constant_strain_arc(u, b - a)
+        position = position + rotation @ piece_displacement
+        rotation = rotation @ piece_rotation
+    return {"tip_position": position, "tip_rotation": rotation}
