@@ -1,6 +1,7 @@
 """ctr_casadi: shapes of externally loaded concentric tube robots, built as CasADi graphs."""
 
-from . import presets
+from . import codegen, jacobians, presets
+from .batch import solve_batch
 from .cosserat import CosseratModel
 from .loads import DEFAULT_GRAVITY, Loads
 from .paths import PathResult, PathSettings, follow_path
@@ -24,5 +25,8 @@ __all__ = [
     "Solution",
     "SolverSettings",
     "Tube",
+    "codegen",
+    "jacobians",
+    "solve_batch",
     "presets",
 ]

@@ -44,6 +44,12 @@ class Solution:
     loads: object = None
     extras: dict = field(default_factory=dict)
     """Model-specific outputs (e.g. PCS corner positions)."""
+    jacobian_actuation: np.ndarray | None = None
+    """(6, 2n) exact d(tip position, tip rotation vector)/d(alpha, beta), or None if not computed
+    (``ctr_casadi.jacobians.tip_jacobians`` fills it)."""
+    compliance: np.ndarray | None = None
+    """(6, 6) exact d(tip position, tip rotation vector)/d(force on tube 0's tip, tip moment),
+    or None if not computed."""
 
     @property
     def tip_tangent(self) -> np.ndarray:

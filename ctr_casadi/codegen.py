@@ -1,0 +1,508 @@
+"""Generated C for controllers: the model's solve (and its exact tip Jacobians) as a C library.
+
+Everything that generates or compiles C lives in this module. ``generate(model)`` takes the
+model's ONE graph (``ShapeModel.graph``) and builds from it
+
+* ``<name>_solve(q, w, p, z0) -> (z, tip_position, tip_rotation, backbone, states,
+  [model extras], residual_norm, converged)``: CasADi's ``fast_newton`` rootfinder (the only
+  rootfinder of casadi 3.8 that can be code-generated) on ``model.residual_function``, followed by
+  an evaluation of the graph at the result. ``fast_newton`` does not report failure, so the
+  function computes the max-abs residual at its own result and a ``converged`` flag (1.0 iff the
+  residual is <= the tolerance and the unknowns and residual are finite).
+* ``<name>_solve_tip``: the same solve without the state matrix (what batches and controllers need).
+* ``<name>_jacobians(q, w, p, z) -> (jacobian_actuation 6x2n, compliance 6x6)`` at a converged
+  ``z`` (implicit-function derivatives, see ``jacobians.py``).
+
+With ``specialize=True`` the design vector ``p`` of one robot is substituted as constants before
+generation, and the functions lose their ``p`` input.
+
+The C file, its header and a thin controller header (``<name>_controller.h``: sizes, load-vector
+offsets, the robot's design vector, and a small workspace API) are written to a build folder and
+compiled with the system C compiler into ``lib<name>.so``. The folder name carries a hash of the
+serialized Functions, the casadi version, the compiler and its flags, so a rebuild happens only
+when one of those changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .loads import Loads
+from .model import ShapeModel
+from .robot import TUBE_PARAMETERS, Actuation, Robot
+from .solution import Solution
+
+#: Environment variable that overrides the C compiler flags (a shell-quoted string).
+CFLAGS_ENV = "CTR_CASADI_CFLAGS"
+#: Environment variable that overrides the C compiler (default ``gcc``, then ``cc``).
+CC_ENV = "CTR_CASADI_CC"
+#: Environment variable that overrides the default build folder.
+BUILD_DIR_ENV = "CTR_CASADI_BUILD_DIR"
+DEFAULT_CFLAGS = ("-O3", "-fPIC", "-shared")
+
+
+@dataclass(frozen=True)
+class CodegenSettings:
+    """How the generated solve iterates and how the library is compiled."""
+
+    tolerance: float = 1e-9
+    """Max-abs residual [1/m] below which fast_newton stops and the result counts as converged."""
+    max_iter: int = 30
+    """Newton iterations allowed in the generated solve (fast_newton's own default is 1000)."""
+    specialize: bool = False
+    """Embed the model robot's design vector as constants (no ``p`` input)."""
+    with_jacobians: bool = True
+    """Also generate ``<name>_jacobians`` (tip-pose Jacobian and compliance)."""
+    cflags: tuple[str, ...] | None = None
+    """Compiler flags; None means ``$CTR_CASADI_CFLAGS`` if set, else ``-O3 -fPIC -shared``."""
+    compiler: str | None = None
+    """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
+    derivative_directions: int = 2
+    """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
+    generated for this many directions at once and called repeatedly. Measured on the Cosserat
+    graph (MX + mapaccum): 2 gives ~3x smaller C and a faster Jacobian than all directions at once."""
+
+    def __post_init__(self):
+        if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
+            raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
+        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
+            raise ValueError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if int(self.derivative_directions) != self.derivative_directions or self.derivative_directions < 1:
+            raise ValueError(f"derivative_directions must be an integer >= 1, got {self.derivative_directions!r}")
+
+    def resolved_cflags(self) -> tuple[str, ...]:
+        if self.cflags is not None:
+            return tuple(self.cflags)
+        env = os.environ.get(CFLAGS_ENV)
+        return tuple(shlex.split(env)) if env else DEFAULT_CFLAGS
+
+    def resolved_compiler(self) -> str:
+        if self.compiler:
+            return self.compiler
+        env = os.environ.get(CC_ENV)
+        if env:
+            return env
+        for candidate in ("gcc", "cc"):
+            if shutil.which(candidate):
+                return candidate
+        raise RuntimeError(f"no C compiler found (tried gcc, cc); set ${CC_ENV}")
+
+
+def default_build_dir() -> Path:
+    """``$CTR_CASADI_BUILD_DIR`` if set, else ``ctr_casadi_build/`` in the working directory
+    (git-ignored in this repository)."""
+    env = os.environ.get(BUILD_DIR_ENV)
+    return Path(env) if env else Path.cwd() / "ctr_casadi_build"
+
+
+# --- the Functions that get generated ---------------------------------------------------------
+def _finite_flag(*values):
+    """1 if every entry of ``values`` is finite, else 0 (inf - inf and NaN - NaN are NaN)."""
+    total = sum(ca.sum1(ca.fabs(ca.vec(v))) for v in values)
+    return total - total == 0
+
+
+def graph_wrapper(model: ShapeModel, derivative_directions: int, residual_only: bool = False) -> ca.Function:
+    """``model.graph`` (or its residual alone) called from a Function whose derivatives are built
+    ``derivative_directions`` directions at a time (CasADi option ``max_num_dir``)."""
+    graph = model.graph
+    args = [ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(graph.n_in())]
+    outputs = graph.call(args)
+    names = graph.name_out()
+    if residual_only:
+        outputs, names = outputs[:1], names[:1]
+    return ca.Function(
+        model.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs, graph.name_in(), names,
+        {"max_num_dir": int(derivative_directions)},
+    )
+
+
+def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) -> dict[str, ca.Function]:
+    """The fast_newton solve Functions of ``model`` (cached on the model per settings).
+
+    Returns {"solve": ..., "solve_tip": ...}; with ``settings.specialize`` their inputs are
+    (q, w, z0), else (q, w, p, z0).
+    """
+    settings = settings or CodegenSettings()
+    cache = model.__dict__.setdefault("_codegen_solve_functions", {})
+    key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions)
+    if key in cache:
+        return cache[key]
+    graph = model.graph
+    rootfinder = ca.rootfinder(
+        model.name + "_fast_newton",
+        "fast_newton",
+        graph_wrapper(model, settings.derivative_directions, residual_only=True),
+        # abstolStep = 0: stop on the residual only, the same criterion as the Python solver.
+        {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": settings.max_iter},
+    )
+    q = ca.MX.sym("q", graph.sparsity_in(1))
+    w = ca.MX.sym("w", graph.sparsity_in(2))
+    p_sym = ca.MX.sym("p", graph.sparsity_in(3))
+    z0 = ca.MX.sym("z0", graph.sparsity_in(0))
+    p = ca.DM(model.robot.design_vector()) if settings.specialize else p_sym
+    z = rootfinder(z0, q, w, p)
+    outputs = graph.call({"z": z, "q": q, "w": w, "p": p})
+    residual = outputs["residual"]
+    norm = ca.mmax(ca.fabs(residual)) if residual.numel() else ca.MX(0)
+    converged = ca.logic_and(norm <= settings.tolerance, _finite_flag(z, residual))
+    backbone = model._unpack_states(outputs["states"])["backbone"]
+    extras = [k for k in graph.name_out() if k not in ("residual", "tip_position", "tip_rotation", "states")]
+    inputs, in_names = ([q, w, z0], ["q", "w", "z0"]) if settings.specialize else ([q, w, p_sym, z0], ["q", "w", "p", "z0"])
+    name = model.name + ("_spec" if settings.specialize else "")
+    full = ca.Function(
+        name + "_solve", inputs,
+        [z, outputs["tip_position"], outputs["tip_rotation"], backbone, outputs["states"]]
+        + [outputs[k] for k in extras] + [norm, converged],
+        in_names,
+        ["z", "tip_position", "tip_rotation", "backbone", "states"] + extras + ["residual_norm", "converged"],
+    )
+    tip = ca.Function(
+        name + "_solve_tip", inputs,
+        [z, outputs["tip_position"], outputs["tip_rotation"], norm, converged],
+        in_names, ["z", "tip_position", "tip_rotation", "residual_norm", "converged"],
+    )
+    cache[key] = {"solve": full, "solve_tip": tip}
+    return cache[key]
+
+
+def _specialized(function: ca.Function, design: np.ndarray) -> ca.Function:
+    """``function(q, w, p, z)`` with p fixed to ``design``: inputs (q, w, z)."""
+    q, w, z = (ca.MX.sym(function.name_in(k), function.sparsity_in(k)) for k in (0, 1, 3))
+    out = function(q, w, ca.DM(design), z)
+    out = out if isinstance(out, (list, tuple)) else [out]
+    return ca.Function(
+        function.name() + "_spec", [q, w, z], list(out),
+        [function.name_in(k) for k in (0, 1, 3)], function.name_out(),
+    )
+
+
+def generated_functions(model: ShapeModel, settings: CodegenSettings) -> list[ca.Function]:
+    """Every Function that goes into the library, named as in C (before the library prefix)."""
+    from .jacobians import tip_jacobian_function
+
+    solves = solve_functions(model, settings)
+    functions = [solves["solve"], solves["solve_tip"]]
+    if settings.with_jacobians:
+        jac = tip_jacobian_function(model, settings.derivative_directions)
+        if settings.specialize:
+            jac = _specialized(jac, model.robot.design_vector())
+        functions.append(jac)
+    return functions
+
+
+# --- the library ----------------------------------------------------------------------------
+@dataclass
+class GeneratedModel:
+    """A compiled library of a model's solve; call it through ``casadi.external``."""
+
+    model: ShapeModel
+    name: str
+    directory: Path
+    library: Path
+    source: Path
+    header: Path
+    controller_header: Path
+    settings: CodegenSettings
+    rebuilt: bool
+    """True if this call generated and compiled the library, False if a cached build was reused."""
+    compile_time_s: float
+    """Compiler wall time of the (cached or fresh) build [s]."""
+    generation_time_s: float
+    """CasADi C generation wall time [s]."""
+    c_size_bytes: int
+    function_names: dict = field(default_factory=dict)
+    """Role ("solve", "solve_tip", "jacobians") -> C symbol."""
+
+    def __post_init__(self):
+        self._externals = {}
+
+    def function(self, role: str) -> ca.Function:
+        """The external Function of ``role`` ("solve", "solve_tip" or "jacobians")."""
+        if role not in self.function_names:
+            raise ValueError(f"role must be one of {sorted(self.function_names)}, got {role!r}")
+        if role not in self._externals:
+            self._externals[role] = ca.external(self.function_names[role], str(self.library))
+        return self._externals[role]
+
+    @property
+    def specialized(self) -> bool:
+        return self.settings.specialize
+
+    def _inputs(self, actuation: Actuation, loads: Loads | None, guess, robot: Robot | None):
+        if self.specialized and robot is not None:
+            raise ValueError("robot cannot be changed: this library embeds its robot's design parameters")
+        q, w, p = self.model.encode(actuation, loads, robot)
+        z0 = self.model.default_guess(q, w, p) if guess is None else self.model._check_guess(guess)
+        args = [q, w, z0] if self.specialized else [q, w, p, z0]
+        return q, w, p, args
+
+    def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
+        """Solve in generated C; returns the same ``Solution`` as ``model.solve``.
+
+        ``iterations`` is -1: fast_newton does not report its iteration count. No continuation
+        is attempted: a failed solve comes back with ``converged=False`` and strategy "failed".
+        """
+        q, w, p, args = self._inputs(actuation, loads, guess, robot)
+        f = self.function("solve")
+        start = time.perf_counter()
+        out = f.call(args)
+        elapsed = time.perf_counter() - start
+        named = dict(zip(f.name_out(), out))
+        converged = bool(float(named["converged"]) > 0.5)
+        states = np.asarray(named["states"])
+        unpacked = self.model._unpack_states(states)
+        n_points = states.shape[1]
+        extras = {k: np.asarray(named[k]) for k in f.name_out()
+                  if k not in ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged")}
+        return Solution(
+            model=self.model.name,
+            tip_position=np.asarray(named["tip_position"]).ravel(),
+            tip_rotation=np.asarray(named["tip_rotation"]),
+            backbone=np.asarray(named["backbone"]).T,
+            arc_length=np.asarray(unpacked["arc_length"]).ravel(),
+            frames=np.asarray(unpacked["frames"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
+            twist_angle=np.asarray(unpacked["twist_angle"]).T,
+            torsion=np.asarray(unpacked["torsion"]).T,
+            converged=converged,
+            residual_norm=float(named["residual_norm"]),
+            iterations=-1,
+            unknowns=np.asarray(named["z"]).ravel(),
+            strategy="fast-newton" if converged else "failed",
+            solve_time_s=elapsed,
+            actuation=actuation,
+            loads=loads,
+            extras=extras,
+        )
+
+    def tip_jacobians(self, solution: Solution, robot: Robot | None = None):
+        """(jacobian_actuation 6x2n, compliance 6x6) from the generated C; fills ``solution``."""
+        if not self.settings.with_jacobians:
+            raise ValueError("this library was generated with with_jacobians=False")
+        if not solution.converged:
+            raise ValueError("solution must be converged: implicit-function derivatives need a root")
+        q, w, p, args = self._inputs(solution.actuation, solution.loads, solution.unknowns, robot)
+        jac, comp = (np.asarray(v) for v in self.function("jacobians").call(args))
+        solution.jacobian_actuation, solution.compliance = jac, comp
+        return jac, comp
+
+
+def _controller_header(model: ShapeModel, name: str, functions: dict, settings: CodegenSettings) -> str:
+    """A thin, documented C header for controllers: sizes, offsets, design, a workspace API."""
+    n = model.n_tubes
+    k = model.point_force_slots
+    up = name.upper()
+    design = ", ".join(f"{v:.17g}" for v in model.robot.design_vector())
+    p_arg = "" if settings.specialize else "const double *p, "
+    p_set = None if settings.specialize else "  ws->arg[i++] = p;"
+    lines = [
+        f"/* {name}_controller.h: thin controller API of the generated library lib{name}.so.",
+        f" * Generated by ctr_casadi.codegen from the '{model.name}' model graph (casadi {ca.__version__}).",
+        " * Units SI, base frame (conventions.md). Arrays are column-major (CasADi).",
+        " *",
+        f" *   q  [{2 * n}]  actuation [alpha_1..alpha_n (rad), beta_1..beta_n (m)], innermost tube first",
+        f" *   w  [{model.load_size}] load vector: tip forces 3n | tip moment 3 | {k} point-force slots (s,fx,fy,fz) |",
+        " *              distributed force 3 | gravity 3",
+        (" *   (design parameters embedded: this library is specialized to one robot)" if settings.specialize
+         else f" *   p  [{model.design_size}] design vector, 8 per tube ({', '.join(TUBE_PARAMETERS)})"),
+        f" *   z  [{model.n_unknowns}]  unknowns; pass the previous step's z as the guess (warm start)",
+        " *",
+        f" * {name}_solve_tip: fast_newton (tolerance {settings.tolerance:g}, max_iter {settings.max_iter}) then",
+        " * the residual re-evaluated at the result; *converged is 1 only if max|residual| <= tolerance and",
+        " * everything is finite. ALWAYS check it: fast_newton itself never reports failure.",
+        f" * {name}_tip_jacobians: at a converged z, J (6 x 2n, rows: tip position, tip rotation vector",
+        " * in the base frame; columns: q) and the compliance C (6 x 6, columns: force on the innermost tube's",
+        " * tip, tip moment). Both column-major.",
+        " */",
+        f"#ifndef {up}_CONTROLLER_H",
+        f"#define {up}_CONTROLLER_H",
+        "#include <stdlib.h>",
+        f'#include "{name}.h"',
+        "",
+        f"#define {up}_N_TUBES {n}",
+        f"#define {up}_N_Q {2 * n}",
+        f"#define {up}_N_W {model.load_size}",
+        f"#define {up}_N_P {model.design_size}",
+        f"#define {up}_N_Z {model.n_unknowns}",
+        f"#define {up}_TOLERANCE {settings.tolerance!r}",
+        f"#define {up}_MAX_ITER {settings.max_iter}",
+        f"#define {up}_SPECIALIZED {int(settings.specialize)}",
+        f"/* offsets in w */",
+        f"#define {up}_W_TIP_FORCE(i) (3 * (i))",
+        f"#define {up}_W_TIP_MOMENT {3 * n}",
+        f"#define {up}_W_POINT_FORCE(j) ({3 * n + 3} + 4 * (j))",
+        f"#define {up}_W_DISTRIBUTED {3 * n + 3 + 4 * k}",
+        f"#define {up}_W_GRAVITY {3 * n + 6 + 4 * k}",
+        f"/* offsets in p: tube i, parameter j in ({', '.join(TUBE_PARAMETERS)}) */",
+        f"#define {up}_P(i, j) (8 * (i) + (j))",
+        f"/* the design vector of the robot the library was generated for */",
+        f"static const double {name}_design[{model.design_size}] = {{{design}}};",
+        "",
+        "/* Work memory of one generated function (one per thread). */",
+        "typedef struct {",
+        "  const casadi_real **arg; casadi_real **res; casadi_int *iw; casadi_real *w; int mem;",
+        "  int (*eval)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);",
+        "  void (*release)(int);",
+        f"}} {name}_workspace;",
+        "",
+    ]
+    for role, fname in functions.items():
+        lines += [
+            f"static inline int {name}_workspace_init_{role}({name}_workspace *ws) {{",
+            "  casadi_int n_arg, n_res, n_iw, n_w;",
+            f"  if ({fname}_work(&n_arg, &n_res, &n_iw, &n_w)) return 1;",
+            "  ws->arg = (const casadi_real **)malloc(sizeof(casadi_real *) * (n_arg > 0 ? n_arg : 1));",
+            "  ws->res = (casadi_real **)malloc(sizeof(casadi_real *) * (n_res > 0 ? n_res : 1));",
+            "  ws->iw = (casadi_int *)malloc(sizeof(casadi_int) * (n_iw > 0 ? n_iw : 1));",
+            "  ws->w = (casadi_real *)malloc(sizeof(casadi_real) * (n_w > 0 ? n_w : 1));",
+            "  if (!ws->arg || !ws->res || !ws->iw || !ws->w) return 2;",
+            f"  {fname}_incref();",
+            f"  ws->mem = {fname}_checkout();",
+            f"  ws->eval = {fname}; ws->release = {fname}_release;",
+            "  return 0;",
+            "}",
+            "",
+        ]
+    lines += [
+        f"static inline void {name}_workspace_free({name}_workspace *ws) {{",
+        "  ws->release(ws->mem);",
+        "  free(ws->arg); free(ws->res); free(ws->iw); free(ws->w);",
+        "}",
+        "",
+        "/* Solve the shape: z_out (N_Z), tip_position (3), tip_rotation (9), residual_norm, converged.",
+        "   Any output pointer may be NULL. Returns the generated function's status (0 = evaluated). */",
+        f"static inline int {name}_solve_step({name}_workspace *ws, const double *q, const double *w,",
+        f"    {p_arg}const double *z_guess, double *z_out, double *tip_position, double *tip_rotation,",
+        "    double *residual_norm, double *converged) {",
+        "  int i = 0;",
+        "  ws->arg[i++] = q; ws->arg[i++] = w;",
+        p_set,
+        "  ws->arg[i++] = z_guess;",
+        "  ws->res[0] = z_out; ws->res[1] = tip_position; ws->res[2] = tip_rotation;",
+        "  ws->res[3] = residual_norm; ws->res[4] = converged;",
+        "  return ws->eval(ws->arg, ws->res, ws->iw, ws->w, ws->mem);",
+        "}",
+        "",
+    ]
+    if "jacobians" in functions:
+        lines += [
+            "/* Exact tip Jacobians at a converged z: jacobian (6 x N_Q), compliance (6 x 6), column-major. */",
+            f"static inline int {name}_tip_jacobians({name}_workspace *ws, const double *q, const double *w,",
+            f"    {p_arg}const double *z, double *jacobian, double *compliance) {{",
+            "  int i = 0;",
+            "  ws->arg[i++] = q; ws->arg[i++] = w;",
+            p_set,
+            "  ws->arg[i++] = z;",
+            "  ws->res[0] = jacobian; ws->res[1] = compliance;",
+            "  return ws->eval(ws->arg, ws->res, ws->iw, ws->w, ws->mem);",
+            "}",
+            "",
+        ]
+    lines += ["#endif", ""]
+    return "\n".join(line for line in lines if line is not None)
+
+
+def _build_hash(functions: list[ca.Function], compiler: str, cflags: tuple[str, ...], extra: str) -> str:
+    digest = hashlib.sha256()
+    for f in functions:
+        try:
+            digest.update(f.serialize().encode())
+        except RuntimeError:
+            # A Function that cannot serialize is hashed by its generated C instead.
+            cg = ca.CodeGenerator("hash_probe")
+            cg.add(f)
+            digest.update(cg.dump().encode())
+    digest.update(f"casadi={ca.__version__};cc={compiler};cflags={' '.join(cflags)};{extra}".encode())
+    return digest.hexdigest()[:16]
+
+
+def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings: CodegenSettings | None = None,
+             **overrides) -> GeneratedModel:
+    """Generate, compile (or reuse) the C library of ``model``'s solve; returns a ``GeneratedModel``.
+
+    ``out_dir`` defaults to ``default_build_dir()``; each build lives in ``out_dir/<name>_<hash>/``.
+    ``name`` (a C identifier) prefixes every C symbol; default ``ctr_<model.name>`` (+ ``_spec``).
+    Keyword ``overrides`` replace fields of ``settings`` (e.g. ``tolerance=1e-10, specialize=True``).
+    """
+    if not isinstance(model, ShapeModel):
+        raise ValueError(f"model must be a ctr_casadi ShapeModel, got {type(model).__name__}")
+    settings = settings or CodegenSettings()
+    if overrides:
+        unknown = set(overrides) - set(CodegenSettings.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown codegen settings {sorted(unknown)}")
+        settings = CodegenSettings(**{**settings.__dict__, **overrides})
+    if name is None:
+        name = "ctr_" + model.name + ("_spec" if settings.specialize else "")
+    if not (name.isidentifier() and name.isascii()):
+        raise ValueError(f"name must be a C identifier (letters, digits, _), got {name!r}")
+    compiler, cflags = settings.resolved_compiler(), settings.resolved_cflags()
+
+    base = generated_functions(model, settings)
+    roles = ["solve", "solve_tip", "jacobians"][: len(base)]
+    c_names = {"solve": f"{name}_solve", "solve_tip": f"{name}_solve_tip", "jacobians": f"{name}_jacobians"}
+    functions = []
+    for role, f in zip(roles, base):
+        k_in, k_out = f.n_in(), f.n_out()
+        args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(k_in)]
+        out = f.call(args)
+        functions.append(ca.Function(c_names[role], args, out, f.name_in(), f.name_out()))
+    function_names = {role: c_names[role] for role in roles}
+
+    design_tag = ",".join(f"{v:.17g}" for v in model.robot.design_vector())
+    digest = _build_hash(functions, compiler, cflags, f"name={name};design={design_tag}")
+    directory = Path(out_dir) if out_dir is not None else default_build_dir()
+    directory = directory / f"{name}_{digest}"
+    source, header = directory / f"{name}.c", directory / f"{name}.h"
+    controller_header = directory / f"{name}_controller.h"
+    library, meta_path = directory / f"lib{name}.so", directory / "build.json"
+
+    if library.exists() and meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        return GeneratedModel(model, name, directory, library, source, header, controller_header, settings,
+                              rebuilt=False, compile_time_s=meta["compile_time_s"],
+                              generation_time_s=meta["generation_time_s"], c_size_bytes=meta["c_size_bytes"],
+                              function_names=function_names)
+
+    directory.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    cg = ca.CodeGenerator(name, {"with_header": True})
+    for f in functions:
+        cg.add(f)
+    cg.generate(str(directory) + os.sep)
+    generation_time = time.perf_counter() - start
+    controller_header.write_text(_controller_header(model, name, {r: c_names[r] for r in roles if r != "solve"}, settings))
+
+    # Compile to a temporary name and rename, so a concurrent reader never sees half a library.
+    partial = directory / f"lib{name}.so.partial"
+    command = [compiler, *cflags, str(source), "-o", str(partial), "-lm"]
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    compile_time = time.perf_counter() - start
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling {source} failed ({' '.join(command)}):\n{done.stderr}")
+    os.replace(partial, library)
+    meta = {
+        "compile_time_s": compile_time,
+        "generation_time_s": generation_time,
+        "c_size_bytes": source.stat().st_size,
+        "command": command,
+        "casadi": ca.__version__,
+        "settings": {k: v for k, v in settings.__dict__.items()},
+        "functions": function_names,
+    }
+    meta_path.write_text(json.dumps(meta, indent=1, default=str))
+    return GeneratedModel(model, name, directory, library, source, header, controller_header, settings,
+                          rebuilt=True, compile_time_s=compile_time, generation_time_s=generation_time,
+                          c_size_bytes=meta["c_size_bytes"], function_names=function_names)
