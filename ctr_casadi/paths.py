@@ -177,6 +177,9 @@ class PathResult:
 
     steps: list[PathStep] = field(default_factory=list)
     model: str = ""
+    """Name of the model that solved the path."""
+    robot: Robot | None = None
+    """The robot the path was solved for (used to read each tube's distal torsion at its tip)."""
 
     def __len__(self) -> int:
         return len(self.steps)
@@ -238,7 +241,7 @@ class PathResult:
             writer.writerow(header)
             for step in self.steps:
                 sol = step.solution
-                proximal, distal = tube_torsions(sol)
+                proximal, distal = tube_torsions(sol, self.robot)
                 writer.writerow(
                     [step.index, _num(step.path_s), *map(_num, sol.actuation.q), *map(_num, sol.tip_position),
                      int(sol.converged), _num(sol.residual_norm), sol.iterations, _num(sol.solve_time_s),
@@ -316,7 +319,7 @@ def follow_path(
                 f"loads must be one Loads or one per actuation ({len(actuations)}), got {len(step_loads)}"
             )
     s = path_lengths(actuations, settings.rotation_length)
-    result = PathResult(model=getattr(model, "name", type(model).__name__))
+    result = PathResult(model=getattr(model, "name", type(model).__name__), robot=getattr(model, "robot", None))
     previous: PathStep | None = None
     warm = guess
     rates: list[float] = []
