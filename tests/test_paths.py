@@ -208,3 +208,21 @@ def test_cli_path_bad_input_is_one_line(argv, field, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and field in err
+
+
+def test_cold_start_onto_the_unstable_branch_flips_the_determinant():
+    robot = snap_robot()
+    model = cc.CosseratModel(robot, steps_per_segment=10)
+    alphas = np.linspace(0.0, math.pi, 13)
+    actuations = [cc.Actuation((a, 0.0), (0.2, 0.2)) for a in alphas]
+    cold = cc.follow_path(model, actuations, settings=cc.PathSettings(warm_start=False))
+    warm = cc.follow_path(model, actuations)
+    # at alpha = pi the zero guess converges to the symmetric equilibrium (tip in the x-z plane),
+    # which is not the stable one the warm-started sweep reaches (mirror pair, tip off the plane)
+    at_pi_cold, at_pi_warm = cold.steps[-1], warm.steps[-1]
+    assert at_pi_cold.solution.converged and at_pi_warm.solution.converged
+    assert abs(at_pi_cold.solution.tip_position[1]) < 1e-9
+    assert abs(at_pi_warm.solution.tip_position[1]) > 0.005
+    assert at_pi_cold.jacobian_det_sign == -at_pi_warm.jacobian_det_sign
+    assert "det-sign-flip" in at_pi_cold.snap_reasons
+    assert warm.snaps == []
