@@ -103,7 +103,7 @@ def _loads_from(args) -> Loads:
     )
 
 
-def _report(sol, args, title: str) -> int:
+def _report(sol, args, title: str, robot=None, compare=()) -> int:
     if args.json:
         print(json.dumps(sol.to_dict()))
     else:
@@ -114,10 +114,14 @@ def _report(sol, args, title: str) -> int:
         print(f"  converged      {sol.converged} (residual {sol.residual_norm:.2e}, "
               f"{sol.iterations} Newton iterations, strategy {sol.strategy})")
         print(f"  solve time     {sol.solve_time_s * 1e3:.1f} ms")
+        for other in compare:
+            print(f"  {other.model:<14} tip error J_e = {100 * other.tip_error(sol):.3f} % of l_1 "
+                  f"(converged {other.converged})")
     if args.plot:
-        from .figures import plot_backbones
+        from .figures import plot_backbone_views
 
-        plot_backbones([sol], args.plot, labels=[sol.model], title=title)
+        plot_backbone_views(list(compare), args.plot, robot=robot, reference=sol, title=title) if compare \
+            else plot_backbone_views([sol], args.plot, robot=robot, title=title)
         if not args.json:
             print(f"  backbone plot  {args.plot}")
     return 0 if sol.converged else 1
@@ -131,14 +135,24 @@ def _run_solve(args) -> int:
     loads = _loads_from(args)
     model = make_model(args, robot)
     sol = model.solve(actuation, loads)
-    return _report(sol, args, f"{args.robot} robot, alpha={list(actuation.alpha)}, beta={list(actuation.beta)}")
+    return _report(sol, args, f"{args.robot} robot, alpha={list(actuation.alpha)}, beta={list(actuation.beta)}",
+                   robot=robot)
 
 
 def _run_demo(args) -> int:
     robot = presets.table2()
     model = make_model(args, robot)
-    sol = model.solve(presets.demo_actuation(), presets.table3_loads())
-    return _report(sol, args, "Table 2 robot under the Table 3 point forces, alpha=(0, pi/2, pi), beta=(0.12, 0.07, 0.06) m")
+    actuation, loads = presets.demo_actuation(), presets.table3_loads()
+    sol = model.solve(actuation, loads)
+    compare = []
+    if args.compare:
+        from .pcc import PCCModel
+        from .pcs import PCSModel
+
+        compare = [PCSModel(robot, pieces_per_section=args.pieces, order=args.order).solve(actuation, loads),
+                   PCCModel(robot).solve(actuation, loads)]
+    title = "Table 2 robot under the Table 3 point forces, alpha=(0, pi/2, pi), beta=(0.12, 0.07, 0.06) m"
+    return _report(sol, args, title, robot=robot, compare=compare)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,6 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_model_arguments(demo)
     demo.add_argument("--plot", default="demo_backbone.png", help="backbone PNG (default demo_backbone.png)")
     demo.add_argument("--json", action="store_true", help="print one JSON object")
+    demo.add_argument("--compare", action=argparse.BooleanOptionalAction, default=True,
+                      help="also solve PCS and PCC and draw them against the --model solution (default on)")
     demo.set_defaults(run=_run_demo)
 
     solve = sub.add_parser("solve", help="solve one configuration")

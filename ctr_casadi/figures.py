@@ -163,6 +163,28 @@ def plot_backbones(
     return fig
 
 
+def plot_backbone_views(
+    solutions: Solution | Sequence[Solution],
+    path=None,
+    *,
+    robot: Robot | None = None,
+    labels: Sequence[str] | None = None,
+    reference: Solution | None = None,
+    title: str | None = None,
+) -> Figure:
+    """``plot_backbones`` in three panels (3-D, x-z and y-z), so that a strongly bent robot that
+    looks straight from one side shows its shape; written to ``path`` if given."""
+    fig = new_figure(15.0, 5.2)
+    for k, projection in enumerate(("3d", "xz", "yz")):
+        ax = fig.add_subplot(1, 3, k + 1, projection="3d" if projection == "3d" else None)
+        plot_backbones(solutions, robot=robot, labels=labels, reference=reference, projection=projection, ax=ax)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
 def plot_tip_trajectory(result, robot: Robot | None = None, *, ax=None, shapes: int = 5, title: str | None = None) -> Figure:
     """The tip along a ``PathResult`` (mm, equal axes), coloured by path length, snaps as red
     crosses, with ``shapes`` evenly spaced backbones drawn faintly."""
