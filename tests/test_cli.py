@@ -65,3 +65,11 @@ def test_non_converged_exit_status(capsys, monkeypatch):
     monkeypatch.setattr(cli, "make_model", impatient)
     assert main(SOLVE + TABLE3 + ["--json", "--steps", "10"]) == 1
     assert json.loads(capsys.readouterr().out)["converged"] is False
+
+
+def test_demo_writes_plot_and_converges(tmp_path, capsys):
+    plot = tmp_path / "demo.png"
+    assert main(["demo", "--plot", str(plot)]) == 0
+    out = capsys.readouterr().out
+    assert "converged      True" in out and "pcs            tip error" in out
+    assert plot.stat().st_size > 10_000
