@@ -13,9 +13,10 @@ Each iteration evaluates the model graph once at (tau_0, P) and
   iterations (the paper's switching rule: 25). Lambda = gain / sigma_max(T)^2 (a scalar times
   the identity, diagonal positive definite as the theorem asks) keeps the explicit step stable.
 
-It stops when ||tau_L - tau_w||_2 < ``torsion_tolerance`` (the paper's 0.1, our unit 1/m) and, if
-``position_tolerance`` is set, max|P - xi(P)| < position_tolerance [m]. A run that reaches
-``max_iter`` or produces a non-finite value returns ``converged=False``.
+It stops when ||tau_L - tau_w||_2 < ``torsion_tolerance`` (the paper's 0.1, our unit 1/m) and
+max|P - xi(P)| < ``position_tolerance`` (default 1 um; None = the paper's torsion-only stop). A run
+that reaches ``max_iter`` or produces a non-finite value returns ``converged=False``.
+``Solution.residual_norm`` is the max-abs of the full residual [tau_L - tau_w, P - xi(P)].
 
 Use it to put the paper's loop beside Newton (iterations, time, result); the default solver of
 every model stays Newton with the exact Jacobian (solver.py).
@@ -36,8 +37,10 @@ class LyapunovSettings:
 
     torsion_tolerance: float = 0.1
     """Stop when ||tau_L - tau_w||_2 is below this [1/m] (the paper's criterion is 0.1)."""
-    position_tolerance: float | None = None
-    """Also require max|P - xi(P)| below this [m] to stop; None checks torsion only (paper)."""
+    position_tolerance: float | None = 1e-6
+    """Also require the fixed point of the fed-back corners, max|P - xi(P)| below this [m], to stop.
+    None stops on torsion alone, exactly as the paper states its criterion; that can report
+    convergence while P is far from its fixed point (measured: a tip 14 cm off on a Table 2 case)."""
     jacobian_period: int = 25
     """Recompute the torsional Jacobian T every this many iterations (the paper's 25)."""
     gain: float = 1.0

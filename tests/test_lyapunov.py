@@ -38,14 +38,19 @@ def test_converged_loop_reaches_the_newton_solution(paper_model, shooting_model,
     np.testing.assert_allclose(loop.tip_position, shooting.tip_position, rtol=0, atol=1e-9)
 
 
-def test_paper_criterion_stops_below_the_torsion_threshold(table2):
-    model = cc.PCSModel(table2, pieces_per_section=5, order=2, formulation="paper", solver="lyapunov")
+@pytest.mark.parametrize("position_tolerance", (1e-6, None))
+def test_paper_criterion_stops_below_the_torsion_threshold(table2, position_tolerance):
+    settings = LyapunovSettings(position_tolerance=position_tolerance)
+    model = cc.PCSModel(table2, pieces_per_section=5, formulation="paper", solver="lyapunov", lyapunov_settings=settings)
     assert model.lyapunov_settings.torsion_tolerance == 0.1
     solution = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads().scaled(0.5))
-    print(f"\npaper criterion (||tau_L - tau_w|| < 0.1 1/m): {solution.iterations} iterations")
+    print(f"\n||tau_L - tau_w|| < 0.1 1/m, position tolerance {position_tolerance}: {solution.iterations} iterations")
     assert solution.converged and solution.strategy == "lyapunov"
     error = solution.extras["distal_torsion"] - solution.extras["distal_torsion_target"]
     assert np.linalg.norm(error) < 0.1
+    if position_tolerance is not None:
+        fed_back = solution.unknowns[3:].reshape(-1, 3)
+        assert np.max(np.abs(fed_back - solution.extras["corner_positions"].T)) < position_tolerance
 
 
 def test_converged_loop_is_an_equilibrium_of_the_shooting_formulation(paper_model, shooting_model, table2):
