@@ -108,9 +108,12 @@ def default_build_dir() -> Path:
 
 # --- the Functions that get generated ---------------------------------------------------------
 def _finite_flag(*values):
-    """1 if every entry of ``values`` is finite, else 0 (inf - inf and NaN - NaN are NaN)."""
+    """1 if every entry of ``values`` is finite, else 0.
+
+    A sum propagates NaN and inf (fmax, and so mmax, would skip a NaN), and ``NaN < inf`` and
+    ``inf < inf`` are both false. (``x - x == 0`` would not do: CasADi simplifies it to 1.)"""
     total = sum(ca.sum1(ca.fabs(ca.vec(v))) for v in values)
-    return total - total == 0
+    return total < ca.inf
 
 
 def graph_wrapper(model: ShapeModel, derivative_directions: int, residual_only: bool = False) -> ca.Function:
@@ -145,7 +148,8 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
         "fast_newton",
         graph_wrapper(model, settings.derivative_directions, residual_only=True),
         # abstolStep = 0: stop on the residual only, the same criterion as the Python solver.
-        {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": settings.max_iter},
+        # error_on_fail=False: in the virtual machine a failed solve must come back flagged, as in C.
+        {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": settings.max_iter, "error_on_fail": False},
     )
     q = ca.MX.sym("q", graph.sparsity_in(1))
     w = ca.MX.sym("w", graph.sparsity_in(2))
@@ -155,8 +159,10 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     z = rootfinder(z0, q, w, p)
     outputs = graph.call({"z": z, "q": q, "w": w, "p": p})
     residual = outputs["residual"]
-    norm = ca.mmax(ca.fabs(residual)) if residual.numel() else ca.MX(0)
-    converged = ca.logic_and(norm <= settings.tolerance, _finite_flag(z, residual))
+    finite = _finite_flag(z, residual)
+    # A non-finite result reports an infinite residual norm (mmax alone would skip NaNs).
+    norm = ca.if_else(finite, ca.mmax(ca.fabs(residual)), ca.inf) if residual.numel() else ca.if_else(finite, 0, ca.inf)
+    converged = ca.logic_and(norm <= settings.tolerance, finite)
     backbone = model._unpack_states(outputs["states"])["backbone"]
     extras = [k for k in graph.name_out() if k not in ("residual", "tip_position", "tip_rotation", "states")]
     inputs, in_names = ([q, w, z0], ["q", "w", "z0"]) if settings.specialize else ([q, w, p_sym, z0], ["q", "w", "p", "z0"])

@@ -141,3 +141,20 @@ def torsionally_rigid_chain(robot, actuation) -> dict:
         position = position + rotation @ piece_displacement
         rotation = rotation @ piece_rotation
     return {"tip_position": position, "tip_rotation": rotation}
+
+
+def stepped_cantilever_compliance(sections) -> np.ndarray:
+    """Linear (Euler-Bernoulli) compliance of a clamped, initially straight rod along +z made of
+    sections [(start, end, EI)], at its tip L = last end, for a tip force along x and a tip
+    moment about y: [[dx/dFx, dx/dMy], [dphi_y/dFx, dphi_y/dMy]] with
+        dx/dFx = int (L - s)^2 / EI ds,  dx/dMy = dphi_y/dFx = int (L - s) / EI ds,
+        dphi_y/dMy = int 1 / EI ds.
+    (The linearization of the geometrically exact rod at the straight shape is this beam.)"""
+    length = sections[-1][1]
+    c = np.zeros((2, 2))
+    for a, b, ei in sections:
+        c[0, 0] += ((length - a) ** 3 - (length - b) ** 3) / (3 * ei)
+        c[0, 1] += ((length - a) ** 2 - (length - b) ** 2) / (2 * ei)
+        c[1, 1] += (b - a) / ei
+    c[1, 0] = c[0, 1]
+    return c

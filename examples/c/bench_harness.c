@@ -1,0 +1,123 @@
+/* Pure C timing harness for a function of a ctr_casadi generated library (used by
+ * `python -m ctr_casadi.bench`).
+ *
+ *   bench_harness LIB.so FUNCTION MODE INPUT.bin OUTPUT.bin REPEATS
+ *
+ * INPUT.bin: doubles; the first is the number of records S, then S records, each the
+ * concatenation of all inputs of FUNCTION (nonzeros, CasADi order). MODE:
+ *   cold  every call uses its record as given;
+ *   warm  calls run in record order and each call's last input (the guess z0) is replaced by
+ *         the previous call's first output (the unknowns z), from record 1 on;
+ *   fixed the same as cold (for functions without a guess).
+ * The path is run REPEATS times; each call is timed with CLOCK_MONOTONIC. OUTPUT.bin receives
+ * the outputs (all, concatenated) of the last repetition, one record per call. Prints one JSON
+ * line: median/mean/min microseconds per call, calls, and how many calls reported converged
+ * (last output > 0.5) in the last repetition.
+ */
+#define _POSIX_C_SOURCE 199309L
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+typedef long long int casadi_int;
+typedef int (*eval_t)(const double **, double **, casadi_int *, double *, int);
+typedef int (*work_t)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+typedef casadi_int (*count_t)(void);
+typedef const casadi_int *(*sparsity_t)(casadi_int);
+typedef int (*checkout_t)(void);
+typedef void (*void_t)(void);
+typedef void (*release_t)(int);
+
+static void *symbol(void *lib, const char *name, const char *suffix) {
+  char buffer[512];
+  snprintf(buffer, sizeof buffer, "%s%s", name, suffix);
+  void *s = dlsym(lib, buffer);
+  if (!s) { fprintf(stderr, "missing symbol %s\n", buffer); exit(2); }
+  return s;
+}
+
+/* Nonzeros of a CasADi (compressed) sparsity pattern: {nrow, ncol, 1} is dense, else
+   {nrow, ncol, colind[0] = 0, ..., colind[ncol], row...}. */
+static casadi_int nnz(const casadi_int *sp) {
+  casadi_int nrow = sp[0], ncol = sp[1];
+  if (sp[2] == 1) return nrow * ncol;
+  return sp[2 + ncol];
+}
+
+static int compare(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+int main(int argc, char **argv) {
+  if (argc != 7) {
+    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed INPUT.bin OUTPUT.bin REPEATS\n", argv[0]);
+    return 2;
+  }
+  const char *fname = argv[2], *mode = argv[3];
+  int warm = strcmp(mode, "warm") == 0, repeats = atoi(argv[6]);
+  void *lib = dlopen(argv[1], RTLD_NOW);
+  if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
+  eval_t eval = (eval_t)symbol(lib, fname, "");
+  work_t work = (work_t)symbol(lib, fname, "_work");
+  count_t n_in_f = (count_t)symbol(lib, fname, "_n_in"), n_out_f = (count_t)symbol(lib, fname, "_n_out");
+  sparsity_t sp_in = (sparsity_t)symbol(lib, fname, "_sparsity_in"), sp_out = (sparsity_t)symbol(lib, fname, "_sparsity_out");
+  ((void_t)symbol(lib, fname, "_incref"))();
+  int mem = ((checkout_t)symbol(lib, fname, "_checkout"))();
+  casadi_int n_in = n_in_f(), n_out = n_out_f(), sz_arg, sz_res, sz_iw, sz_w;
+  work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const double **arg = malloc(sizeof(double *) * (sz_arg + 1));
+  double **res = malloc(sizeof(double *) * (sz_res + 1));
+  casadi_int *iw = malloc(sizeof(casadi_int) * (sz_iw + 1));
+  double *w = malloc(sizeof(double) * (sz_w + 1));
+  casadi_int in_size = 0, out_size = 0, in_off[64], out_off[64];
+  for (casadi_int i = 0; i < n_in; ++i) { in_off[i] = in_size; in_size += nnz(sp_in(i)); }
+  for (casadi_int i = 0; i < n_out; ++i) { out_off[i] = out_size; out_size += nnz(sp_out(i)); }
+  casadi_int n_z = nnz(sp_in(n_in - 1));
+
+  FILE *f = fopen(argv[4], "rb");
+  if (!f) { perror(argv[4]); return 2; }
+  double count;
+  if (fread(&count, sizeof(double), 1, f) != 1) return 2;
+  long S = (long)count;
+  double *input = malloc(sizeof(double) * S * in_size), *output = malloc(sizeof(double) * S * out_size);
+  if (fread(input, sizeof(double), S * in_size, f) != (size_t)(S * in_size)) { fprintf(stderr, "short input\n"); return 2; }
+  fclose(f);
+  double *guess = malloc(sizeof(double) * (n_z + 1));
+  double *times = malloc(sizeof(double) * S * repeats);
+  long converged = 0;
+  for (int rep = 0; rep < repeats; ++rep) {
+    converged = 0;
+    for (long k = 0; k < S; ++k) {
+      double *record = input + k * in_size, *out = output + k * out_size;
+      for (casadi_int i = 0; i < n_in; ++i) arg[i] = record + in_off[i];
+      if (warm && k > 0) {
+        memcpy(guess, output + (k - 1) * out_size + out_off[0], sizeof(double) * n_z);
+        arg[n_in - 1] = guess;
+      }
+      for (casadi_int i = 0; i < n_out; ++i) res[i] = out + out_off[i];
+      struct timespec t0, t1;
+      clock_gettime(CLOCK_MONOTONIC, &t0);
+      int status = eval(arg, res, iw, w, mem);
+      clock_gettime(CLOCK_MONOTONIC, &t1);
+      if (status) { fprintf(stderr, "evaluation failed at record %ld\n", k); return 2; }
+      times[rep * S + k] = (t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3;
+      if (out[out_size - 1] > 0.5) ++converged;
+    }
+  }
+  FILE *g = fopen(argv[5], "wb");
+  if (!g) { perror(argv[5]); return 2; }
+  fwrite(output, sizeof(double), S * out_size, g);
+  fclose(g);
+  long n = S * repeats;
+  double sum = 0.0;
+  for (long i = 0; i < n; ++i) sum += times[i];
+  qsort(times, n, sizeof(double), compare);
+  double median = n % 2 ? times[n / 2] : 0.5 * (times[n / 2 - 1] + times[n / 2]);
+  printf("{\"median_us\": %.4f, \"mean_us\": %.4f, \"min_us\": %.4f, \"calls\": %ld, \"converged\": %ld, \"records\": %ld}\n",
+         median, sum / n, times[0], n, converged, S);
+  ((release_t)symbol(lib, fname, "_release"))(mem);
+  return 0;
+}

@@ -1,0 +1,80 @@
+"""Batches: the mapped solve equals one-by-one solves, in the virtual machine and in C."""
+
+import numpy as np
+import pytest
+
+import ctr_casadi as cc
+
+STEPS = 4
+
+
+@pytest.fixture(scope="module")
+def model():
+    return cc.CosseratModel(cc.presets.table2(), steps_per_segment=STEPS)
+
+
+@pytest.fixture(scope="module")
+def path(model):
+    """Nearby actuations and their Python solutions under the Table 3 loads."""
+    loads = cc.presets.table3_loads()
+    actuations = [
+        cc.Actuation(alpha=(0.01 * k, 0.4 + 0.01 * k, 0.8), beta=(0.12 - 5e-5 * k, 0.07, 0.06)) for k in range(7)
+    ]
+    solutions = [model.solve(a, loads) for a in actuations]
+    assert all(s.converged for s in solutions)
+    return actuations, solutions
+
+
+def check_against(result, model, actuations, guesses):
+    """Each row equals the Python solve from the same guess (same Newton iterates)."""
+    assert result.converged.all()
+    assert (result.residual_norm <= 1e-9).all()
+    for k, (actuation, guess) in enumerate(zip(actuations, guesses)):
+        solution = model.solve(actuation, cc.presets.table3_loads(), guess=guess)
+        assert solution.strategy == "newton"
+        np.testing.assert_allclose(result.tip_position[k], solution.tip_position, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(result.tip_rotation[k], solution.tip_rotation, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(result.unknowns[k], solution.unknowns, rtol=0, atol=1e-11)
+
+
+def test_batch_equals_single_solves(model, path):
+    actuations, solutions = path
+    # Warm: each configuration guessed from its neighbour's solution.
+    guesses = np.array([solutions[max(k - 1, 0)].unknowns for k in range(len(solutions))])
+    result = cc.solve_batch(model, actuations, cc.presets.table3_loads(), guesses=guesses)
+    assert result.unknowns.shape == (7, model.n_unknowns)
+    assert result.tip_position.shape == (7, 3) and result.tip_rotation.shape == (7, 3, 3)
+    check_against(result, model, actuations, guesses)
+
+
+def test_generated_batch_equals_single_solves(model, path, tmp_path_factory):
+    generated = cc.codegen.generate(model, out_dir=tmp_path_factory.getbasetemp() / "ctr_casadi_build")
+    actuations, solutions = path
+    guesses = np.array([solutions[max(k - 1, 0)].unknowns for k in range(len(solutions))])
+    loads = [cc.presets.table3_loads()] * len(actuations)  # one Loads per configuration
+    check_against(cc.solve_batch(generated, actuations, loads, guesses=guesses, threads=2), model, actuations, guesses)
+
+
+def test_batch_reports_each_failure(model, path):
+    actuations, solutions = path
+    # Cold plain Newton under load fails (Python needs continuation); unloaded it converges.
+    result = cc.solve_batch(model, actuations[:2] + [actuations[0]], [cc.presets.table3_loads()] * 2 + [None])
+    assert not result.converged[0] and not result.converged[1]
+    assert result.converged[2]
+    assert np.isinf(result.residual_norm[0]) or result.residual_norm[0] > 1e-9
+
+
+def test_bad_batch_inputs(model, path):
+    actuations, _ = path
+    with pytest.raises(ValueError, match="actuations"):
+        cc.solve_batch(model, [])
+    with pytest.raises(ValueError, match="loads"):
+        cc.solve_batch(model, actuations, [None])
+    with pytest.raises(ValueError, match="guesses"):
+        cc.solve_batch(model, actuations, guesses=np.zeros((2, model.n_unknowns)))
+    with pytest.raises(ValueError, match=r"actuations\[1\]"):
+        cc.solve_batch(model, [actuations[0], cc.Actuation(alpha=(0, 0, 0), beta=(0.05, 0.07, 0.06))])
+    with pytest.raises(ValueError, match="threads"):
+        cc.solve_batch(model, actuations, threads=0)
+    with pytest.raises(ValueError, match="model"):
+        cc.solve_batch("cosserat", actuations)

@@ -1,0 +1,170 @@
+"""Generated C: same results as the Python solve, honest convergence flag, build cache, the C
+controller example."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ctr_casadi as cc
+from ctr_casadi.codegen import CodegenSettings, _build_hash, solve_functions
+
+REPO = Path(__file__).resolve().parents[1]
+STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
+
+
+def mild_actuation():
+    return cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06))
+
+
+@pytest.fixture(scope="module")
+def model():
+    return cc.CosseratModel(cc.presets.table2(), steps_per_segment=STEPS)
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory):
+    # The session's base temp folder: test modules that build the same library share it.
+    return tmp_path_factory.getbasetemp() / "ctr_casadi_build"
+
+
+@pytest.fixture(scope="module")
+def generated(model, build_dir):
+    return cc.codegen.generate(model, out_dir=build_dir)
+
+
+def assert_same_solution(a, b, atol=1e-12):
+    assert a.converged and b.converged
+    np.testing.assert_allclose(a.unknowns, b.unknowns, rtol=0, atol=atol * max(1.0, np.abs(b.unknowns).max()))
+    np.testing.assert_allclose(a.tip_position, b.tip_position, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.tip_rotation, b.tip_rotation, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.backbone, b.backbone, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.arc_length, b.arc_length, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.frames, b.frames, rtol=0, atol=atol)
+    np.testing.assert_allclose(a.twist_angle, b.twist_angle, rtol=0, atol=atol)
+
+
+ACTUATIONS = [
+    mild_actuation(),
+    cc.Actuation(alpha=(0.3, 1.0, 1.6), beta=(0.105, 0.075, 0.065)),
+    cc.Actuation(alpha=(0.0, 0.2, 0.4), beta=(0.1, 0.07, 0.06)),
+]
+
+
+@pytest.mark.parametrize("actuation", ACTUATIONS)
+def test_generated_solve_equals_python_solve(model, generated, actuation):
+    # Cold, unloaded: plain Newton from the zero guess in both (Python needs no continuation).
+    python = model.solve(actuation)
+    assert python.strategy == "newton"
+    cold = generated.solve(actuation)
+    assert cold.residual_norm <= generated.settings.tolerance
+    assert_same_solution(cold, python)
+    assert cold.model == python.model and cold.iterations == -1  # fast_newton does not count
+    # Loaded, warm-started near the Python solution (how a controller calls it).
+    loads = cc.presets.table3_loads()
+    python = model.solve(actuation, loads)
+    guess = python.unknowns * (1 + 1e-3) + 1e-3
+    assert_same_solution(generated.solve(actuation, loads, guess=guess), model.solve(actuation, loads, guess=guess))
+
+
+def test_converged_flag_reports_failure(model):
+    # One Newton iteration from the zero guess cannot reach the tolerance: the flag must say so.
+    solve = solve_functions(model, CodegenSettings(max_iter=1))["solve_tip"]
+    q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
+    z, _, _, norm, converged = solve(q, w, p, np.zeros(model.n_unknowns))
+    assert float(converged) == 0.0
+    assert float(norm) > 1e-9
+    # Plain Newton from zero does not reach the loaded shape in 30 iterations either (Python
+    # needs load continuation there); the unloaded robot converges, and the reported norm is
+    # the graph's residual at the result.
+    solve = solve_functions(model, CodegenSettings(max_iter=30))["solve_tip"]
+    assert float(solve(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
+    w = np.zeros_like(w)
+    z, _, _, norm, converged = solve(q, w, p, np.zeros(model.n_unknowns))
+    assert float(converged) == 1.0
+    residual = np.asarray(model.residual_function(z, q, w, p)).ravel()
+    assert float(norm) == pytest.approx(np.max(np.abs(residual)), rel=0, abs=1e-15)
+
+
+def test_nan_input_is_not_converged(model):
+    solve = solve_functions(model, CodegenSettings())["solve_tip"]
+    q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
+    w = w.copy()
+    w[0] = np.nan  # bypasses validation on purpose: the flag must still be honest
+    assert float(solve(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
+
+
+def test_cache_reuses_build(model, build_dir, generated):
+    again = cc.codegen.generate(model, out_dir=build_dir)
+    assert not again.rebuilt
+    assert again.library == generated.library
+    assert again.library.stat().st_mtime_ns == generated.library.stat().st_mtime_ns
+    assert again.c_size_bytes == generated.c_size_bytes > 0
+    assert generated.controller_header.exists() and generated.header.exists()
+    # The hash changes with the compiler flags and the Function.
+    functions = cc.codegen.generated_functions(model, CodegenSettings())
+    base = _build_hash(functions, "gcc", ("-O3",), "")
+    assert _build_hash(functions, "gcc", ("-O2",), "") != base
+    other = cc.codegen.generated_functions(model, CodegenSettings(tolerance=1e-10))
+    assert _build_hash(other, "gcc", ("-O3",), "") != base
+
+
+def test_cflags_environment_override(monkeypatch):
+    monkeypatch.setenv("CTR_CASADI_CFLAGS", "-O2 -fPIC -shared -march=native")
+    assert CodegenSettings().resolved_cflags() == ("-O2", "-fPIC", "-shared", "-march=native")
+    monkeypatch.delenv("CTR_CASADI_CFLAGS")
+    assert CodegenSettings().resolved_cflags() == ("-O3", "-fPIC", "-shared")
+
+
+def test_specialized_library_matches(model, build_dir):
+    specialized = cc.codegen.generate(model, out_dir=build_dir, specialize=True)
+    assert specialized.function("solve_tip").n_in() == 3  # q, w, z0: p is embedded
+    assert_same_solution(specialized.solve(mild_actuation()), model.solve(mild_actuation()))
+    loads = cc.presets.table3_loads()
+    guess = model.solve(mild_actuation(), loads).unknowns + 1e-3
+    assert_same_solution(
+        specialized.solve(mild_actuation(), loads, guess=guess), model.solve(mild_actuation(), loads, guess=guess)
+    )
+    other_robot = cc.Robot(cc.presets.table2().tubes)
+    with pytest.raises(ValueError, match="robot"):
+        specialized.solve(mild_actuation(), loads, robot=other_robot)
+
+
+def test_bad_arguments(model, build_dir):
+    with pytest.raises(ValueError, match="name"):
+        cc.codegen.generate(model, out_dir=build_dir, name="not a C name")
+    with pytest.raises(ValueError, match="model"):
+        cc.codegen.generate("cosserat", out_dir=build_dir)
+    with pytest.raises(ValueError, match="max_iter"):
+        CodegenSettings(max_iter=0)
+    with pytest.raises(ValueError, match="unknown codegen settings"):
+        cc.codegen.generate(model, out_dir=build_dir, tolerence=1e-9)
+
+
+def test_c_controller_reaches_target(model, tmp_path):
+    loads = cc.presets.table3_loads()
+    target = model.solve(cc.Actuation(alpha=(0.3, 1.0, 1.6), beta=(0.105, 0.075, 0.065)), loads)
+    start = mild_actuation()
+    assert target.converged
+    assert np.linalg.norm(target.tip_position - model.solve(start, loads).tip_position) > 0.02
+    built = subprocess.run(
+        [sys.executable, str(REPO / "examples" / "c" / "build.py"), "--out", str(tmp_path), "--steps", str(STEPS)],
+        capture_output=True, text=True, check=True,
+    )
+    executable = built.stdout.strip().splitlines()[-1]
+    args = [f"{v:.17g}" for v in (*target.tip_position, *start.alpha, *start.beta)]
+    run = subprocess.run([executable, *args], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stdout + run.stderr
+    steps = [line for line in run.stdout.splitlines() if line.startswith("step")]
+    assert len(steps) > 3
+    assert all("converged 1" in line for line in steps)
+    final_error_mm = float(steps[-1].split("tip error")[1].split("mm")[0])
+    assert final_error_mm <= 0.1
+    # The controller's final actuation must be valid, and Python agrees with its final tip.
+    final = run.stdout.split("final actuation alpha = (")[1]
+    alpha = [float(v) for v in final.split(")")[0].split(",")]
+    beta = [float(v) for v in final.split("beta = (")[1].split(")")[0].split(",")]
+    check = model.solve(cc.Actuation(alpha, beta), loads)  # validates the actuation rules
+    assert np.linalg.norm(check.tip_position - target.tip_position) <= 1e-4 + 1e-6
