@@ -9,6 +9,11 @@ model's ONE graph (``ShapeModel.graph``) and builds from it
   an evaluation of the graph at the result. ``fast_newton`` does not report failure, so the
   function computes the max-abs residual at its own result and a ``converged`` flag (1.0 iff the
   residual is <= the tolerance and the unknowns and residual are finite).
+  If that first solve fails (typically a cold start under load), a short-circuiting fallback
+  solves again from the guess with the forces ramped in over ``load_continuation_stages``
+  fast_newton solves (unloaded first); the ``load_continuation`` output says it was used. On the
+  Table 2 robot under the Table 3 loads, 8 stages reach the Python solve's root from the zero
+  guess where 4 sometimes do not.
 * ``<name>_solve_tip``: the same solve without the state matrix (what batches and controllers need).
 * ``<name>_jacobians(q, w, p, z) -> (jacobian_actuation 6x2n, compliance 6x6)`` at a converged
   ``z`` (implicit-function derivatives, see ``jacobians.py``).
@@ -68,6 +73,9 @@ class CodegenSettings:
     """Compiler flags; None means ``$CTR_CASADI_CFLAGS`` if set, else ``-O3 -fPIC -shared``."""
     compiler: str | None = None
     """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
+    load_continuation_stages: int = 8
+    """If the first fast_newton solve fails, solve again from the guess with the forces ramped in
+    over this many stages (0: no fallback). Only failed solves pay for it."""
     derivative_directions: int = 2
     """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
     generated for this many directions at once and called repeatedly. Measured on the Cosserat
@@ -78,6 +86,8 @@ class CodegenSettings:
             raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
         if int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if int(self.load_continuation_stages) != self.load_continuation_stages or self.load_continuation_stages < 0:
+            raise ValueError(f"load_continuation_stages must be an integer >= 0, got {self.load_continuation_stages!r}")
         if int(self.derivative_directions) != self.derivative_directions or self.derivative_directions < 1:
             raise ValueError(f"derivative_directions must be an integer >= 1, got {self.derivative_directions!r}")
 
@@ -139,7 +149,8 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     """
     settings = settings or CodegenSettings()
     cache = model.__dict__.setdefault("_codegen_solve_functions", {})
-    key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions)
+    key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions,
+           settings.load_continuation_stages)
     if key in cache:
         return cache[key]
     graph = model.graph
@@ -156,27 +167,54 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     p_sym = ca.MX.sym("p", graph.sparsity_in(3))
     z0 = ca.MX.sym("z0", graph.sparsity_in(0))
     p = ca.DM(model.robot.design_vector()) if settings.specialize else p_sym
-    z = rootfinder(z0, q, w, p)
-    outputs = graph.call({"z": z, "q": q, "w": w, "p": p})
-    residual = outputs["residual"]
-    finite = _finite_flag(z, residual)
-    # A non-finite result reports an infinite residual norm (mmax alone would skip NaNs).
-    norm = ca.if_else(finite, ca.mmax(ca.fabs(residual)), ca.inf) if residual.numel() else ca.if_else(finite, 0, ca.inf)
-    converged = ca.logic_and(norm <= settings.tolerance, finite)
-    backbone = model._unpack_states(outputs["states"])["backbone"]
     extras = [k for k in graph.name_out() if k not in ("residual", "tip_position", "tip_rotation", "states")]
+    names = ["z", "tip_position", "tip_rotation", "backbone", "states"] + extras + ["residual_norm", "converged"]
+
+    def outputs_at(z, q, w, p):
+        """Everything the solve returns, from one graph evaluation at the result z."""
+        outputs = graph.call({"z": z, "q": q, "w": w, "p": p})
+        residual = outputs["residual"]
+        finite = _finite_flag(z, residual)
+        # A non-finite result reports an infinite residual norm (mmax alone would skip NaNs).
+        largest = ca.mmax(ca.fabs(residual)) if residual.numel() else ca.MX(0)
+        norm = ca.if_else(finite, largest, ca.inf)
+        converged = ca.logic_and(norm <= settings.tolerance, finite)
+        backbone = model._unpack_states(outputs["states"])["backbone"]
+        return ([z, outputs["tip_position"], outputs["tip_rotation"], backbone, outputs["states"]]
+                + [outputs[k] for k in extras] + [norm, converged])
+
+    first = outputs_at(rootfinder(z0, q, w, p), q, w, p)
+    stages = settings.load_continuation_stages
+    if stages:
+        # Fallback when plain Newton fails (typically a cold start under load): ramp the forces
+        # in over `stages` fast_newton solves, each warm-started from the previous one. A
+        # short-circuiting conditional, so a converged first solve pays nothing for it.
+        keep_forces = np.ones(model.load_size)
+        slots_start = 3 * model.n_tubes + 3
+        keep_forces[slots_start : slots_start + 4 * model.point_force_slots : 4] = 0.0  # slot positions s
+        zz, qq, ww, pp = (ca.MX.sym(v.name(), v.sparsity()) for v in (z0, q, w, p_sym))
+        placeholders = [ca.MX.sym(f"first_{k}", v.sparsity()) for k, v in enumerate(first)]
+        z = zz
+        for k in range(0, stages + 1):  # k = 0: the unloaded robot first
+            scale = ca.DM(keep_forces * (k / stages) + (1.0 - keep_forces))
+            z = rootfinder(z, qq, ww * scale, pp)
+        fallback = ca.Function(
+            model.name + "_load_continuation", [zz, qq, ww, pp, *placeholders], outputs_at(z, qq, ww, pp) + [ca.MX(1)]
+        )
+        keep = ca.Function(model.name + "_keep", [zz, qq, ww, pp, *placeholders], placeholders + [ca.MX(0)])
+        switch = ca.Function.conditional(model.name + "_fallback", [fallback], keep)
+        result = switch(first[-1], z0, q, w, p, *first)
+        continued = result[-1]
+        result = list(result[:-1])
+    else:
+        result, continued = first, ca.MX(0)
     inputs, in_names = ([q, w, z0], ["q", "w", "z0"]) if settings.specialize else ([q, w, p_sym, z0], ["q", "w", "p", "z0"])
     name = model.name + ("_spec" if settings.specialize else "")
-    full = ca.Function(
-        name + "_solve", inputs,
-        [z, outputs["tip_position"], outputs["tip_rotation"], backbone, outputs["states"]]
-        + [outputs[k] for k in extras] + [norm, converged],
-        in_names,
-        ["z", "tip_position", "tip_rotation", "backbone", "states"] + extras + ["residual_norm", "converged"],
-    )
+    full = ca.Function(name + "_solve", inputs, result + [continued], in_names, names + ["load_continuation"])
+    named = dict(zip(names, result))
     tip = ca.Function(
         name + "_solve_tip", inputs,
-        [z, outputs["tip_position"], outputs["tip_rotation"], norm, converged],
+        [named[k] for k in ("z", "tip_position", "tip_rotation", "residual_norm", "converged")],
         in_names, ["z", "tip_position", "tip_rotation", "residual_norm", "converged"],
     )
     cache[key] = {"solve": full, "solve_tip": tip}
@@ -267,11 +305,13 @@ class GeneratedModel:
         elapsed = time.perf_counter() - start
         named = dict(zip(f.name_out(), out))
         converged = bool(float(named["converged"]) > 0.5)
+        strategy = "fast-newton+load-continuation" if float(named["load_continuation"]) > 0.5 else "fast-newton"
         states = np.asarray(named["states"])
         unpacked = self.model._unpack_states(states)
         n_points = states.shape[1]
         extras = {k: np.asarray(named[k]) for k in f.name_out()
-                  if k not in ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged")}
+                  if k not in ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
+                              "load_continuation")}
         return Solution(
             model=self.model.name,
             tip_position=np.asarray(named["tip_position"]).ravel(),
@@ -285,7 +325,7 @@ class GeneratedModel:
             residual_norm=float(named["residual_norm"]),
             iterations=-1,
             unknowns=np.asarray(named["z"]).ravel(),
-            strategy="fast-newton" if converged else "failed",
+            strategy=strategy if converged else "failed",
             solve_time_s=elapsed,
             actuation=actuation,
             loads=loads,

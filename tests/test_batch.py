@@ -58,7 +58,9 @@ def test_generated_batch_equals_single_solves(model, path, tmp_path_factory):
 def test_batch_reports_each_failure(model, path):
     actuations, solutions = path
     # Cold plain Newton under load fails (Python needs continuation); unloaded it converges.
-    result = cc.solve_batch(model, actuations[:2] + [actuations[0]], [cc.presets.table3_loads()] * 2 + [None])
+    plain = cc.codegen.CodegenSettings(load_continuation_stages=0)
+    result = cc.solve_batch(model, actuations[:2] + [actuations[0]], [cc.presets.table3_loads()] * 2 + [None],
+                            settings=plain)
     assert not result.converged[0] and not result.converged[1]
     assert result.converged[2]
     assert np.isinf(result.residual_norm[0]) or result.residual_norm[0] > 1e-9

@@ -77,15 +77,28 @@ def test_converged_flag_reports_failure(model):
     assert float(converged) == 0.0
     assert float(norm) > 1e-9
     # Plain Newton from zero does not reach the loaded shape in 30 iterations either (Python
-    # needs load continuation there); the unloaded robot converges, and the reported norm is
-    # the graph's residual at the result.
-    solve = solve_functions(model, CodegenSettings(max_iter=30))["solve_tip"]
-    assert float(solve(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
-    w = np.zeros_like(w)
+    # needs load continuation there) ...
+    plain = solve_functions(model, CodegenSettings(load_continuation_stages=0))["solve_tip"]
+    assert float(plain(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
+    # ... the fallback's load continuation does, and the reported norm is the graph's residual.
+    solve = solve_functions(model, CodegenSettings())["solve_tip"]
     z, _, _, norm, converged = solve(q, w, p, np.zeros(model.n_unknowns))
     assert float(converged) == 1.0
     residual = np.asarray(model.residual_function(z, q, w, p)).ravel()
     assert float(norm) == pytest.approx(np.max(np.abs(residual)), rel=0, abs=1e-15)
+
+
+def test_cold_loaded_solve_reaches_the_python_root(model, generated):
+    # Both continue in the load, by different steps: the same root, not the same last iterate,
+    # so agreement is to the solver tolerance, not to rounding.
+    loads = cc.presets.table3_loads()
+    strategies = []
+    for actuation in ACTUATIONS + [cc.presets.demo_actuation()]:
+        python = model.solve(actuation, loads)
+        cold = generated.solve(actuation, loads)
+        strategies.append(cold.strategy)
+        assert_same_solution(cold, python, atol=1e-9)
+    assert "fast-newton+load-continuation" in strategies
 
 
 def test_nan_input_is_not_converged(model):
