@@ -5,7 +5,7 @@ model's ONE graph (``ShapeModel.graph``) and builds from it
 
 * ``<name>_solve(q, w, p, z0) -> (z, tip_position, tip_rotation, backbone, states,
   [model extras], residual_norm, converged)``: CasADi's ``fast_newton`` rootfinder (the only
-  rootfinder of casadi 3.8 that can be code-generated) on ``model.residual_function``, followed by
+  rootfinder of casadi 3.8 that can be code-generated) on the graph's residual, followed by
   an evaluation of the graph at the result. ``fast_newton`` does not report failure, so the
   function computes the max-abs residual at its own result and a ``converged`` flag (1.0 iff the
   residual is <= the tolerance and the unknowns and residual are finite).
@@ -76,6 +76,14 @@ class CodegenSettings:
     load_continuation_stages: int = 8
     """If the first fast_newton solve fails, solve again from the guess with the forces ramped in
     over this many stages (0: no fallback). Only failed solves pay for it."""
+    chord_iterations: int = 0
+    """If > 0, try a chord Newton first (the Jacobian at the guess only, then this many
+    residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
+    for warm starts (one Jacobian instead of one per iteration); the result then agrees with the
+    Python solve to the tolerance, not to rounding. 0 (default): fast_newton only."""
+    tip_jacobian_directions: int = 2
+    """The same for the generated tip Jacobians (``<name>_jacobians``), which differentiate in
+    2n + 6 + n_z directions: all at once makes the largest part of the C file."""
     derivative_directions: int = 2
     """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
     generated for this many directions at once and called repeatedly. Measured on the Cosserat
@@ -88,8 +96,12 @@ class CodegenSettings:
             raise ValueError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
         if int(self.load_continuation_stages) != self.load_continuation_stages or self.load_continuation_stages < 0:
             raise ValueError(f"load_continuation_stages must be an integer >= 0, got {self.load_continuation_stages!r}")
-        if int(self.derivative_directions) != self.derivative_directions or self.derivative_directions < 1:
-            raise ValueError(f"derivative_directions must be an integer >= 1, got {self.derivative_directions!r}")
+        if int(self.chord_iterations) != self.chord_iterations or self.chord_iterations < 0:
+            raise ValueError(f"chord_iterations must be an integer >= 0, got {self.chord_iterations!r}")
+        for name in ("derivative_directions", "tip_jacobian_directions"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
     def resolved_cflags(self) -> tuple[str, ...]:
         if self.cflags is not None:
@@ -150,7 +162,7 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     settings = settings or CodegenSettings()
     cache = model.__dict__.setdefault("_codegen_solve_functions", {})
     key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions,
-           settings.load_continuation_stages)
+           settings.load_continuation_stages, settings.chord_iterations)
     if key in cache:
         return cache[key]
     graph = model.graph
@@ -183,31 +195,55 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
         return ([z, outputs["tip_position"], outputs["tip_rotation"], backbone, outputs["states"]]
                 + [outputs[k] for k in extras] + [norm, converged])
 
-    first = outputs_at(rootfinder(z0, q, w, p), q, w, p)
-    stages = settings.load_continuation_stages
-    if stages:
-        # Fallback when plain Newton fails (typically a cold start under load): ramp the forces
-        # in over `stages` fast_newton solves, each warm-started from the previous one. A
-        # short-circuiting conditional, so a converged first solve pays nothing for it.
-        keep_forces = np.ones(model.load_size)
-        slots_start = 3 * model.n_tubes + 3
-        keep_forces[slots_start : slots_start + 4 * model.point_force_slots : 4] = 0.0  # slot positions s
+    def newton_path(z0, q, w, p):
+        """fast_newton from z0, then (if it failed) the load-continuation fallback."""
+        first = outputs_at(rootfinder(z0, q, w, p), q, w, p)
+        stages = settings.load_continuation_stages
+        if stages:
+            # Fallback when plain Newton fails (typically a cold start under load): ramp the forces
+            # in over `stages` fast_newton solves, each warm-started from the previous one. A
+            # short-circuiting conditional, so a converged first solve pays nothing for it.
+            keep_forces = np.ones(model.load_size)
+            slots_start = 3 * model.n_tubes + 3
+            keep_forces[slots_start : slots_start + 4 * model.point_force_slots : 4] = 0.0  # slot positions s
+            zz, qq, ww, pp = (ca.MX.sym(v.name(), v.sparsity()) for v in (z0, q, w, p_sym))
+            placeholders = [ca.MX.sym(f"first_{k}", v.sparsity()) for k, v in enumerate(first)]
+            z = zz
+            for k in range(0, stages + 1):  # k = 0: the unloaded robot first
+                scale = ca.DM(keep_forces * (k / stages) + (1.0 - keep_forces))
+                z = rootfinder(z, qq, ww * scale, pp)
+            fallback = ca.Function(
+                model.name + "_load_continuation", [zz, qq, ww, pp, *placeholders], outputs_at(z, qq, ww, pp) + [ca.MX(1)]
+            )
+            keep = ca.Function(model.name + "_keep", [zz, qq, ww, pp, *placeholders], placeholders + [ca.MX(0)])
+            switch = ca.Function.conditional(model.name + "_fallback", [fallback], keep)
+            result = switch(first[-1], z0, q, w, p, *first)
+            continued = result[-1]
+            result = list(result[:-1])
+        else:
+            result, continued = first, ca.MX(0)
+        return [*result, continued]
+
+    result_all = newton_path(z0, q, w, p)
+    result, continued = list(result_all[:-1]), result_all[-1]
+    if settings.chord_iterations:
+        # Chord Newton first: one Jacobian at the guess, then residual-only steps with it. If
+        # that does not reach the tolerance, the fast_newton solve above runs (short-circuit).
+        residual_nd = graph_wrapper(model, settings.derivative_directions, residual_only=True)
         zz, qq, ww, pp = (ca.MX.sym(v.name(), v.sparsity()) for v in (z0, q, w, p_sym))
-        placeholders = [ca.MX.sym(f"first_{k}", v.sparsity()) for k, v in enumerate(first)]
-        z = zz
-        for k in range(0, stages + 1):  # k = 0: the unloaded robot first
-            scale = ca.DM(keep_forces * (k / stages) + (1.0 - keep_forces))
-            z = rootfinder(z, qq, ww * scale, pp)
-        fallback = ca.Function(
-            model.name + "_load_continuation", [zz, qq, ww, pp, *placeholders], outputs_at(z, qq, ww, pp) + [ca.MX(1)]
-        )
-        keep = ca.Function(model.name + "_keep", [zz, qq, ww, pp, *placeholders], placeholders + [ca.MX(0)])
-        switch = ca.Function.conditional(model.name + "_fallback", [fallback], keep)
-        result = switch(first[-1], z0, q, w, p, *first)
-        continued = result[-1]
-        result = list(result[:-1])
-    else:
-        result, continued = first, ca.MX(0)
+        newton = ca.Function(model.name + "_newton_path", [zz, qq, ww, pp], newton_path(zz, qq, ww, pp))
+        residual0 = residual_nd(z0, q, w, p)
+        jacobian0 = ca.jacobian(residual_nd(z0, q, w, p), z0)
+        z = z0 - ca.solve(jacobian0, residual0)
+        for _ in range(settings.chord_iterations - 1):
+            z = z - ca.solve(jacobian0, residual_nd(z, q, w, p))
+        chord = outputs_at(z, q, w, p)
+        placeholders = [ca.MX.sym(f"chord_{k}", v.sparsity()) for k, v in enumerate(chord)]
+        fallback = ca.Function(model.name + "_chord_fallback", [zz, qq, ww, pp, *placeholders], newton(zz, qq, ww, pp))
+        keep = ca.Function(model.name + "_chord_keep", [zz, qq, ww, pp, *placeholders], placeholders + [ca.MX(0)])
+        switch = ca.Function.conditional(model.name + "_chord_switch", [fallback], keep)
+        out = switch(chord[-1], z0, q, w, p, *chord)
+        result, continued = list(out[:-1]), out[-1]
     inputs, in_names = ([q, w, z0], ["q", "w", "z0"]) if settings.specialize else ([q, w, p_sym, z0], ["q", "w", "p", "z0"])
     name = model.name + ("_spec" if settings.specialize else "")
     full = ca.Function(name + "_solve", inputs, result + [continued], in_names, names + ["load_continuation"])
@@ -239,7 +275,7 @@ def generated_functions(model: ShapeModel, settings: CodegenSettings) -> list[ca
     solves = solve_functions(model, settings)
     functions = [solves["solve"], solves["solve_tip"]]
     if settings.with_jacobians:
-        jac = tip_jacobian_function(model, settings.derivative_directions)
+        jac = tip_jacobian_function(model, settings.tip_jacobian_directions)
         if settings.specialize:
             jac = _specialized(jac, model.robot.design_vector())
         functions.append(jac)

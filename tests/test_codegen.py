@@ -181,3 +181,19 @@ def test_c_controller_reaches_target(model, tmp_path):
     beta = [float(v) for v in final.split("beta = (")[1].split(")")[0].split(",")]
     check = model.solve(cc.Actuation(alpha, beta), loads)  # validates the actuation rules
     assert np.linalg.norm(check.tip_position - target.tip_position) <= 1e-4 + 1e-6
+
+
+def test_chord_variant_agrees_to_the_tolerance(model):
+    # The chord-Newton first attempt (one Jacobian per solve) lands on the same root as Newton.
+    loads = cc.presets.table3_loads()
+    python = model.solve(mild_actuation(), loads)
+    nearby = cc.Actuation(alpha=(0.01, 0.41, 0.81), beta=(0.11995, 0.06995, 0.05995))
+    reference = model.solve(nearby, loads, guess=python.unknowns)
+    for chord in (1, 4):  # 1 step misses the tolerance and falls back to fast_newton
+        solve = solve_functions(model, CodegenSettings(chord_iterations=chord))["solve_tip"]
+        q, w, p = model.encode(nearby, loads)
+        z, tip, _, norm, converged = solve(q, w, p, python.unknowns)
+        assert float(converged) == 1.0 and float(norm) <= 1e-9
+        np.testing.assert_allclose(np.asarray(tip).ravel(), reference.tip_position, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="chord_iterations"):
+        CodegenSettings(chord_iterations=-1)
