@@ -1,0 +1,163 @@
+"""Helpers shared by the studies: command-line arguments, output folders, tables, progress bars,
+random configurations and the accuracy metric.
+
+Every study is ``studies/<name>/run.py`` with ``main(argv=None)``; run it from the repository root
+as ``python -m studies.<name>.run [--quick] [--output DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+import ctr_casadi as cc
+from ctr_casadi.paths import TextProgressBar
+
+STUDIES_DIR = Path(__file__).resolve().parent
+
+
+def parse_arguments(name: str, description: str, argv=None, extra=None) -> argparse.Namespace:
+    """The arguments every study takes (``--quick``, ``--output``, ``--seed``) plus ``extra``,
+    a callable that adds study-specific ones to the parser."""
+    parser = argparse.ArgumentParser(prog=f"python -m studies.{name}.run", description=description)
+    parser.add_argument("--quick", action="store_true", help="small version of the study (used by the test suite)")
+    parser.add_argument(
+        "--output", type=Path, default=STUDIES_DIR / name / "output",
+        help="folder for the tables (CSV, Markdown) and figures (PNG) (default: studies/%(prog)s/output)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random configurations")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    if extra is not None:
+        extra(parser)
+    args = parser.parse_args(argv)
+    args.output = Path(args.output)
+    args.output.mkdir(parents=True, exist_ok=True)
+    return args
+
+
+class Progress:
+    """A progress bar on stderr (``paths.TextProgressBar``), or nothing when disabled."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True):
+        self.done = 0
+        self.bar = TextProgressBar(total, label=label) if enabled else None
+
+    def step(self, note: str = "") -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update(self.done, note)
+
+
+def _cell(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        if math.isnan(value):
+            return "nan"
+        if value == 0.0:
+            return "0"
+        magnitude = abs(value)
+        if magnitude >= 1e4 or magnitude < 1e-3:
+            return f"{value:.3g}"
+        return f"{value:.4g}"
+    return str(value)
+
+
+def write_table(rows: Sequence[dict], path_stem: Path, columns: Sequence[str] | None = None,
+                title: str | None = None) -> tuple[Path, Path]:
+    """Write ``rows`` (dicts) as ``<stem>.csv`` (full precision) and ``<stem>.md`` (rounded)."""
+    path_stem = Path(path_stem)
+    columns = list(columns or (rows[0].keys() if rows else []))
+    csv_path, md_path = path_stem.with_suffix(".csv"), path_stem.with_suffix(".md")
+    with open(csv_path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({key: row.get(key, "") for key in columns})
+    lines = [] if title is None else [f"**{title}**", ""]
+    lines.append("| " + " | ".join(columns) + " |")
+    lines.append("|" + "---|" * len(columns))
+    for row in rows:
+        lines.append("| " + " | ".join(_cell(row.get(key, "")) for key in columns) + " |")
+    md_path.write_text("\n".join(lines) + "\n")
+    return csv_path, md_path
+
+
+def read_csv(path: Path) -> list[dict]:
+    """Rows of a CSV written by ``write_table`` (values as strings)."""
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def tip_error_percent(solution: cc.Solution, reference: cc.Solution) -> float:
+    """J_e (paper eq. 37) in % of the exposed length l_1 (conventions.md)."""
+    return 100.0 * reference.tip_error(solution) if reference.arc_length.size else float("nan")
+
+
+def random_table2_configurations(count: int, seed: int = 0) -> list[cc.Actuation]:
+    """``count`` random valid actuations of the Table 2 robot.
+
+    The paper does not give its 50 configurations: alpha_i uniform in [-pi, pi], and the
+    exposed lengths l_i = L_i - beta_i uniform in l_1 in [90, 160] mm, l_2 in [60, 110] mm,
+    l_3 in [30, 70] mm, redrawn until the ordering rules of conventions.md hold (beta ordering,
+    tip ordering, beta >= 0).
+    """
+    robot = cc.presets.table2()
+    lengths = np.array([tube.length for tube in robot.tubes])
+    ranges = np.array([[0.090, 0.160], [0.060, 0.110], [0.030, 0.070]])
+    rng = np.random.default_rng(seed)
+    configurations = []
+    while len(configurations) < count:
+        exposed = rng.uniform(ranges[:, 0], ranges[:, 1])
+        alpha = rng.uniform(-np.pi, np.pi, 3)
+        actuation = cc.Actuation(tuple(alpha), tuple(lengths - exposed))
+        try:
+            actuation.validate_for(robot)
+        except ValueError:
+            continue
+        configurations.append(actuation)
+    return configurations
+
+
+def box_plot(groups: dict, path: Path, ylabel: str, title: str, reference_lines: dict | None = None,
+             log_scale: bool = False) -> Path:
+    """Box plots of ``groups`` {label: values}; ``reference_lines`` {label: value} drawn dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.6 * len(groups) + 2), 4.0))
+    labels = list(groups)
+    ax.boxplot([np.asarray(groups[k], dtype=float) for k in labels])
+    ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30 if len(labels) > 6 else 0, ha="right" if len(labels) > 6 else "center")
+    for k, (label, value) in enumerate((reference_lines or {}).items()):
+        ax.axhline(value, linestyle="--", color=f"C{k + 1}", label=label)
+    if reference_lines:
+        ax.legend(fontsize=8)
+    if log_scale:
+        ax.set_yscale("log")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def environment_note() -> str:
+    """One line describing where the numbers were measured."""
+    import platform
+
+    import casadi as ca
+
+    return f"python {platform.python_version()}, casadi {ca.__version__}, {os.cpu_count()} CPUs, {platform.machine()}"
