@@ -140,6 +140,12 @@ class DesignProblem:
         self._target_function = self._build_target_function()
 
     # --- design <-> robot ----------------------------------------------------------------
+    @staticmethod
+    def table2_design_static() -> np.ndarray:
+        """d of the Table 2 robot, without building a model."""
+        robot = cc.presets.table2()
+        return np.concatenate([[t.precurvature for t in robot.tubes], [1e3 * t.curved_length for t in robot.tubes]])
+
     def design_of(self, robot: cc.Robot) -> np.ndarray:
         """d = [kappa_i, Lc_i in mm] of a robot."""
         return np.concatenate([[t.precurvature for t in robot.tubes], [1e3 * t.curved_length for t in robot.tubes]])

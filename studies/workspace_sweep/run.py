@@ -1,0 +1,231 @@
+"""Workspace and design sweeps at scale.
+
+    python -m studies.workspace_sweep.run [--quick] [--output DIR] [--samples N]
+        [--dask-local WORKERS | --dask-address tcp://host:8786] [--starts K]
+
+1. Workspace: N (default 1e6) random configurations of the Table 2 robot, unloaded, solved by the
+   generated C solve of the PCS model (``ctr_casadi.codegen`` + ``ctr_casadi.batch.solve_batch``,
+   threads) in chunks; the converged tips are drawn as a point cloud (PNG) and logged to Rerun
+   (``ctr_casadi.rerun_logging``: ``workspace.rrd``).
+2. Design sweep: K starts of the design NLP of ``studies.design_optimization`` (random designs
+   around Table 2) run in parallel, in local processes and/or on Dask (``dask.distributed``: a
+   ``LocalCluster`` here, a real scheduler by address). The same function runs in both places.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
+import numpy as np
+
+import ctr_casadi as cc
+from ctr_casadi.pcs import PCSModel
+from studies.common import Progress, environment_note, parse_arguments, random_table2_configurations, write_table
+from studies.design_optimization.problem import DesignProblem, DesignSettings, optimize_from
+
+NAME = "workspace_sweep"
+
+
+def _arguments(parser) -> None:
+    parser.add_argument("--samples", type=int, default=None, help="workspace configurations (default 1e6, quick 2000)")
+    parser.add_argument("--chunk", type=int, default=20000, help="configurations per batch call")
+    parser.add_argument("--threads", type=int, default=2, help="threads of the batch map")
+    parser.add_argument("--pieces", type=int, default=3, help="PCS pieces per section of the workspace model")
+    parser.add_argument("--starts", type=int, default=None, help="starts of the design sweep (default 4, quick 2)")
+    dask = parser.add_mutually_exclusive_group()
+    dask.add_argument("--dask-local", type=int, metavar="WORKERS", default=None, help="also run the sweep on a Dask LocalCluster")
+    dask.add_argument("--dask-address", default=None, help="also run the sweep on the Dask scheduler at this address")
+    parser.add_argument("--no-codegen", action="store_true", help="batch through CasADi's virtual machine instead of generated C")
+
+
+# --- workspace ------------------------------------------------------------------------------
+def sample_workspace(count: int, seed: int) -> list[cc.Actuation]:
+    """``count`` random valid Table 2 actuations (``studies.common.random_table2_configurations``)."""
+    return random_table2_configurations(count, seed=seed)
+
+
+def solve_workspace(actuations, pieces: int, chunk: int, threads: int, use_codegen: bool, progress: Progress | None):
+    """Tips of every actuation through the batch solve; returns (tips, converged, info)."""
+    from ctr_casadi import codegen
+    from ctr_casadi.batch import solve_batch
+
+    model = PCSModel(cc.presets.table2(), pieces_per_section=pieces)
+    info = {"pieces_per_section": pieces, "threads": threads}
+    if use_codegen:
+        start = time.perf_counter()
+        solver = codegen.generate(model, with_jacobians=False, load_continuation_stages=0)
+        info["solver"] = "generated C (fast_newton), " + ("compiled" if solver.rebuilt else "cached build")
+        info["codegen_time_s"] = time.perf_counter() - start
+    else:
+        solver = model
+        info["solver"] = "CasADi VM (fast_newton)"
+    tips, converged, solve_time = [], [], 0.0
+    for begin in range(0, len(actuations), chunk):
+        result = solve_batch(solver, actuations[begin : begin + chunk], None, threads=threads)
+        tips.append(result.tip_position)
+        converged.append(result.converged)
+        solve_time += result.solve_time_s
+        if progress is not None:
+            progress.step(f"{begin + len(result.converged)} solved")
+    info["batch_solve_time_s"] = solve_time
+    return np.vstack(tips), np.concatenate(converged), info
+
+
+def plot_workspace(tips: np.ndarray, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(0)
+    shown = tips[rng.permutation(len(tips))[:200000]] * 1e3
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    for ax, (i, j, name) in zip(axes, ((0, 2, "x-z"), (1, 2, "y-z"), (0, 1, "x-y"))):
+        ax.scatter(shown[:, i], shown[:, j], s=0.2, alpha=0.15, color="C0", rasterized=True)
+        ax.set_xlabel("xyz"[i] + " [mm]")
+        ax.set_ylabel("xyz"[j] + " [mm]")
+        ax.set_title(f"workspace, {name} projection")
+        ax.set_aspect("equal")
+    fig.suptitle(f"Table 2 robot, unloaded: {len(tips)} converged tips (PCS, generated C batch)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def log_rerun(tips: np.ndarray, path, example: cc.Solution | None) -> None:
+    """The point cloud (and one example shape) to an .rrd file through ``ctr_casadi.rerun_logging``."""
+    import rerun as rr
+
+    from ctr_casadi.rerun_logging import RerunLogger, RerunSink
+
+    logger = RerunLogger(cc.presets.table2(), RerunSink.save(path), application_id="ctr_casadi_workspace")
+    z = tips[:, 2]
+    shade = ((z - z.min()) / max(np.ptp(z), 1e-12) * 255).astype(np.uint8)
+    colors = np.column_stack([shade, 80 * np.ones_like(shade), 255 - shade])
+    logger.recording.log("workspace/tips", rr.Points3D(tips, colors=colors, radii=2e-4), static=True)
+    if example is not None:
+        logger.log_solution(example)
+    logger.close()
+
+
+# --- design sweep ---------------------------------------------------------------------------
+def sweep_settings(quick: bool) -> DesignSettings:
+    """The design problem of each start (small in quick mode)."""
+    if quick:
+        return DesignSettings(pieces_per_section=1, target_count=2, max_iter=12, initial_samples=15)
+    return DesignSettings(pieces_per_section=3, target_count=8, max_iter=200, initial_samples=120)
+
+
+def sweep_starts(count: int, seed: int) -> np.ndarray:
+    """Random starting designs: Table 2 precurvatures and curved lengths scaled by U(0.7, 1.5)."""
+    table2 = DesignProblem.table2_design_static()
+    rng = np.random.default_rng(seed)
+    return table2 * rng.uniform(0.7, 1.5, (count, table2.size))
+
+
+def run_local(starts, settings: DesignSettings, workers: int = 2) -> list[dict]:
+    """Every start in a local process pool (the starts run in parallel)."""
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(optimize_from, list(starts), [settings] * len(starts)))
+
+
+def run_dask(starts, settings: DesignSettings, address: str | None = None, local_workers: int = 2) -> list[dict]:
+    """Every start as a Dask task: on a ``LocalCluster`` (``address`` None) or on the scheduler at
+    ``address``. Needs the ``cluster`` extra (``pip install -e ".[cluster]"``)."""
+    from dask.distributed import Client, LocalCluster
+
+    if address is None:
+        with LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+            with Client(cluster) as client:
+                return client.gather(client.map(optimize_from, list(starts), settings=settings, pure=False))
+    with Client(address) as client:
+        return client.gather(client.map(optimize_from, list(starts), settings=settings, pure=False))
+
+
+def sweep_rows(results: list[dict], where: str) -> list[dict]:
+    rows = []
+    for k, r in enumerate(results):
+        row = {"start": k, "where": where, "success": r["success"], "iterations": r["iterations"],
+               "objective": r["objective"], "max_tip_error_mm": 1e3 * r["max_tip_error_m"],
+               "min_stability_margin": r["min_stability_margin"]}
+        for j, name in enumerate(("kappa1", "kappa2", "kappa3", "Lc1_mm", "Lc2_mm", "Lc3_mm")):
+            row[f"start_{name}"] = r["start_design"][j]
+            row[f"opt_{name}"] = r["design"][j]
+        rows.append(row)
+    return rows
+
+
+def same_results(a: list[dict], b: list[dict]) -> bool:
+    """True if two sweeps agree start by start (designs, objectives, iterations)."""
+    return len(a) == len(b) and all(
+        np.allclose(x["design"], y["design"], rtol=1e-9, atol=1e-12)
+        and np.isclose(x["objective"], y["objective"], rtol=1e-9, atol=1e-12)
+        and x["iterations"] == y["iterations"]
+        for x, y in zip(a, b)
+    )
+
+
+def main(argv=None) -> dict:
+    """Run both sweeps; returns a summary dict (also written as summary.json)."""
+    args = parse_arguments(NAME, __doc__.splitlines()[0], argv, _arguments)
+    samples = args.samples or (2000 if args.quick else 1_000_000)
+    chunk = min(args.chunk, samples)
+    summary = {"quick": bool(args.quick), "environment": environment_note()}
+
+    # 1. workspace
+    start = time.perf_counter()
+    actuations = sample_workspace(samples, args.seed)
+    sampling_time = time.perf_counter() - start
+    progress = Progress(-(-samples // chunk), "workspace", not args.no_progress)
+    tips, converged, info = solve_workspace(actuations, args.pieces, chunk, args.threads, not args.no_codegen, progress)
+    good = tips[converged]
+    np.save(args.output / "workspace_tips.npy", good)
+    plot_workspace(good, args.output / "workspace.png")
+    example = PCSModel(cc.presets.table2(), pieces_per_section=args.pieces).solve(actuations[0])
+    log_rerun(good, args.output / "workspace.rrd", example)
+    radial = np.hypot(good[:, 0], good[:, 1])
+    workspace_row = {
+        "configurations": samples, "converged": int(converged.sum()),
+        "converged_percent": 100.0 * converged.mean(), "solver": info["solver"],
+        "pieces_per_section": args.pieces, "threads": args.threads,
+        "sampling_time_s": sampling_time, "batch_solve_time_s": info["batch_solve_time_s"],
+        "us_per_configuration": 1e6 * info["batch_solve_time_s"] / samples,
+        "x_range_mm": f"{1e3 * good[:, 0].min():.1f} .. {1e3 * good[:, 0].max():.1f}",
+        "y_range_mm": f"{1e3 * good[:, 1].min():.1f} .. {1e3 * good[:, 1].max():.1f}",
+        "z_range_mm": f"{1e3 * good[:, 2].min():.1f} .. {1e3 * good[:, 2].max():.1f}",
+        "max_radial_mm": 1e3 * radial.max(),
+    }
+    if "codegen_time_s" in info:
+        workspace_row["codegen_time_s"] = info["codegen_time_s"]
+    write_table([workspace_row], args.output / "workspace", title="Workspace of the Table 2 robot (unloaded)")
+    summary["workspace"] = workspace_row
+
+    # 2. design sweep
+    settings = replace(sweep_settings(args.quick), seed=args.seed)
+    starts = sweep_starts(args.starts or (2 if args.quick else 4), args.seed)
+    start = time.perf_counter()
+    local = run_local(starts, settings)
+    local_time = time.perf_counter() - start
+    rows = sweep_rows(local, "local processes")
+    summary["sweep_local_time_s"] = local_time
+    if args.dask_local is not None or args.dask_address is not None:
+        start = time.perf_counter()
+        remote = run_dask(starts, settings, address=args.dask_address, local_workers=args.dask_local or 2)
+        summary["sweep_dask_time_s"] = time.perf_counter() - start
+        summary["dask_where"] = args.dask_address or f"LocalCluster({args.dask_local} workers)"
+        summary["dask_equals_local"] = same_results(local, remote)
+        rows += sweep_rows(remote, "dask " + summary["dask_where"])
+    write_table(rows, args.output / "design_sweep", title="Multi-start design sweep")
+    best = min(local, key=lambda r: r["objective"])
+    summary["sweep_best_objective"] = best["objective"]
+    summary["sweep_best_design"] = best["design"].tolist()
+    summary["sweep_results"] = [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in local]
+    (args.output / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+if __name__ == "__main__":
+    main()
