@@ -184,7 +184,6 @@ def bench_model(label, model, path, loads, reference_tip, settings: BenchSetting
                 ok &= float(out[4]) > 0.5
             row["external warm [us]"] = _median_us(times)
             times, converged = [], 0
-            zero = model.default_guess(*q_w_p[0])
             for k in cold_index:
                 start = time.perf_counter()
                 out = solve_tip.call(arguments(k, model.default_guess(*q_w_p[k])))
