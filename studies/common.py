@@ -161,3 +161,68 @@ def environment_note() -> str:
     import casadi as ca
 
     return f"python {platform.python_version()}, casadi {ca.__version__}, {os.cpu_count()} CPUs, {platform.machine()}"
+
+
+def compare_to_reference(models: dict, reference, configurations, loads, progress: Progress | None = None,
+                         robot=None) -> list[dict]:
+    """Cold-solve every configuration with ``reference`` and with every model in ``models``
+    ({label: model}); one row per (configuration, model): J_e against the reference [%],
+    solve time [s], iterations, convergence."""
+    rows = []
+    for k, actuation in enumerate(configurations):
+        ref = reference.solve(actuation, loads, robot=robot)
+        rows.append({"configuration": k, "model": "reference", "converged": ref.converged,
+                     "solve_time_s": ref.solve_time_s, "iterations": ref.iterations, "je_percent": 0.0,
+                     "strategy": ref.strategy})
+        for label, model in models.items():
+            sol = model.solve(actuation, loads, robot=robot)
+            rows.append({
+                "configuration": k, "model": label, "converged": sol.converged and ref.converged,
+                "solve_time_s": sol.solve_time_s, "iterations": sol.iterations,
+                "je_percent": tip_error_percent(sol, ref) if ref.converged else float("nan"),
+                "strategy": sol.strategy,
+            })
+        if progress is not None:
+            progress.step()
+    return rows
+
+
+def summarize(rows: Sequence[dict], key: str, by: Sequence[str]) -> list[dict]:
+    """Mean / median / max of ``key`` per group of the ``by`` columns (converged rows only)."""
+    groups: dict = {}
+    for row in rows:
+        if not row.get("converged", True):
+            continue
+        groups.setdefault(tuple(row[b] for b in by), []).append(float(row[key]))
+    out = []
+    for group, values in groups.items():
+        values = np.asarray(values)
+        entry = dict(zip(by, group))
+        entry.update({"count": values.size, f"mean_{key}": values.mean(), f"median_{key}": np.median(values),
+                      f"max_{key}": values.max()})
+        out.append(entry)
+    return out
+
+
+#: The distributed force of the paper's Fig. 6 is drawn, not given as a number: we use 1 N/m
+#: along -y of the base frame over the exposed robot (0.1-0.16 N in total, like Table 3's forces).
+DISTRIBUTED_FORCE = (0.0, -1.0, 0.0)
+
+
+def paper_load_cases() -> dict:
+    """{"point force": Table 3 forces, "distributed force": DISTRIBUTED_FORCE} (Table 2 robot)."""
+    return {"point force": cc.presets.table3_loads(), "distributed force": cc.Loads(distributed_force=DISTRIBUTED_FORCE)}
+
+
+def tip_weight(grams: float) -> cc.Loads:
+    """A weight hanging at the robot tip: m g along -y (``cc.DEFAULT_GRAVITY``'s direction)."""
+    g = np.asarray(cc.DEFAULT_GRAVITY)
+    return cc.Loads(tip_forces={0: tuple(1e-3 * grams * g)})
+
+
+def table6_configurations(stride: int) -> list[cc.Actuation]:
+    """The configurations of the paper's four Table 6 paths (every ``stride``-th sample)."""
+    configurations = []
+    for path in (1, 2, 3, 4):
+        configurations += cc.presets.table6_path(path, stride=stride)
+    return configurations
