@@ -86,7 +86,8 @@ def tip_jacobian_function(model: ShapeModel, derivative_directions: int = 2) -> 
     full = ca.horzcat(*columns)
     n_q = q.numel()
     inner = ca.Function("inner", [q, w, p, z, wrench], [full[:, 0:n_q], full[:, n_q:]])
-    q2, w2, p2, z2 = (ca.MX.sym(s.name(), s.sparsity()) for s in (q, w, p, z))
+    # (names given explicitly: a zero-size symbol, PCC's z, is a constant without a name)
+    q2, w2, p2, z2 = (ca.MX.sym(name, s.sparsity()) for name, s in zip("qwpz", (q, w, p, z)))
     jac, comp = inner(q2, w2, p2, z2, ca.DM.zeros(6))
     function = ca.Function(
         model.name + "_jacobians", [q2, w2, p2, z2], [jac, comp],

@@ -113,3 +113,21 @@ def test_generated_jacobians_equal_python(model, solution, tmp_path_factory):
     np.testing.assert_allclose(jac_c, jac, rtol=0, atol=1e-12 * np.abs(jac).max())
     np.testing.assert_allclose(compliance_c, compliance, rtol=0, atol=1e-12 * np.abs(compliance).max())
     assert c_solution.jacobian_actuation is jac_c
+
+
+def test_pcc_jacobians_have_no_unknowns_and_zero_compliance():
+    """PCC has no unknowns (the implicit part drops out) and ignores loads (zero compliance)."""
+    pcc = cc.PCCModel(cc.presets.table2())
+    solution = pcc.solve(cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06)))
+    jac, compliance = tip_jacobians(pcc, solution)
+    np.testing.assert_array_equal(compliance, 0.0)
+    h = 1e-6
+    fd = np.zeros_like(jac)
+    for k in range(6):
+        poses = []
+        for sign in (1, -1):
+            q = solution.actuation.q.copy()
+            q[k] += sign * h
+            poses.append(pose_change(pcc.solve(cc.Actuation.from_q(q)), solution))
+        fd[:, k] = (poses[0] - poses[1]) / (2 * h)
+    assert_columns_close(jac, fd)
