@@ -75,7 +75,11 @@ def write_table(rows: Sequence[dict], path_stem: Path, columns: Sequence[str] | 
                 title: str | None = None) -> tuple[Path, Path]:
     """Write ``rows`` (dicts) as ``<stem>.csv`` (full precision) and ``<stem>.md`` (rounded)."""
     path_stem = Path(path_stem)
-    columns = list(columns or (rows[0].keys() if rows else []))
+    if columns is None:
+        columns = []
+        for row in rows:
+            columns += [key for key in row if key not in columns and not str(key).startswith("_")]
+    columns = list(columns)
     csv_path, md_path = path_stem.with_suffix(".csv"), path_stem.with_suffix(".md")
     with open(csv_path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=columns)

@@ -49,6 +49,13 @@ def plot_shapes(robot, models, reference, path) -> list[dict]:
             rows.append({"tip_weight_g": grams, "model": label, "converged": sol.converged and exact.converged,
                          "tip_error_mm": 1e3 * float(np.linalg.norm(sol.tip_position - exact.tip_position)),
                          "je_percent": 100 * exact.tip_error(sol)})
+        # the paper's own solver (Lyapunov loop on the paper formulation), not drawn
+        lyapunov = PCSModel(robot, pieces_per_section=5, order=1, formulation="paper", solver="lyapunov")
+        sol = lyapunov.solve(actuation, loads)
+        rows.append({"tip_weight_g": grams, "model": "PCS order 1, N=5, paper formulation + Lyapunov loop",
+                     "converged": sol.converged and exact.converged, "iterations": sol.iterations,
+                     "tip_error_mm": 1e3 * float(np.linalg.norm(sol.tip_position - exact.tip_position)),
+                     "je_percent": 100 * exact.tip_error(sol)})
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
         plot_backbones(solutions, robot=robot, labels=labels, reference=exact, ax=ax,
                        title=f"{grams:g} g (F = {9.81 * grams:.1f} mN)")
