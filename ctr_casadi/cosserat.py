@@ -23,15 +23,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .layout import arc_layout
-from .model import ShapeModel
-
-
-def _skew(v):
-    return ca.vertcat(
-        ca.horzcat(0, -v[2], v[1]),
-        ca.horzcat(v[2], 0, -v[0]),
-        ca.horzcat(-v[1], v[0], 0),
-    )
+from .model import ShapeModel, skew
 
 
 class CosseratModel(ShapeModel):
@@ -75,7 +67,7 @@ class CosseratModel(ShapeModel):
             u = ca.vertcat(ux, uy, 0)
             tangent = R[:, 2]
             force = force_end + per_length * (s_end - s)
-            dR = R @ _skew(u)
+            dR = R @ skew(u)
             dtau = ratio * kappa * (ux * ca.cos(theta) + uy * ca.sin(theta))
             return ca.vertcat(1, tangent, ca.reshape(dR, 9, 1), -ca.cross(tangent, force), present * tau, dtau)
 
@@ -84,7 +76,7 @@ class CosseratModel(ShapeModel):
         k3 = rhs(y + h / 2 * k2)
         k4 = rhs(y + h * k3)
         y_next = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function("cosserat_rk4_step", [y, c, h], [y_next], ["y", "c", "h"], ["y_next"])
+        return ca.Function("cosserat_rk4_step", [y, c, h], [y_next], ["y", "c", "h"], ["y_next"], {"cse": True})
 
     def _layout_function(self) -> ca.Function:
         """(q, w, p) -> per-segment parameter columns, initial-state data and tip targets (SX)."""
@@ -113,6 +105,7 @@ class CosseratModel(ShapeModel):
             [ca.horzcat(*columns), lengths, ca.vertcat(*ei), ca.vertcat(*gj), lay.tip_moment],
             ["q", "w", "p"],
             ["segment_parameters", "segment_lengths", "bending_stiffness", "torsional_stiffness", "tip_moment"],
+            {"cse": True},
         )
 
     def _build_graph(self) -> ca.Function:
@@ -143,13 +136,3 @@ class CosseratModel(ShapeModel):
         residual = ca.vertcat(moment_error[0:2] / ei[0], tau_tip - tau_target)
         return self._graph_function(z, q, w, p, residual, states)
 
-    def _unpack_states(self, states):
-        n = self.n_tubes
-        return {
-            "arc_length": states[0, :],
-            "backbone": states[1:4, :],
-            "frames": states[4:13, :],
-            "internal_moment": states[13:16, :],
-            "twist_angle": states[16 : 16 + n, :],
-            "torsion": states[16 + n : 16 + 2 * n, :],
-        }

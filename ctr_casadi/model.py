@@ -23,6 +23,15 @@ from .solution import Solution
 from .solver import NewtonSolver, SolverSettings
 
 
+def skew(v):
+    """The cross-product matrix [v]x of a 3-vector (SX/MX/DM)."""
+    return ca.vertcat(
+        ca.horzcat(0, -v[2], v[1]),
+        ca.horzcat(v[2], 0, -v[0]),
+        ca.horzcat(-v[1], v[0], 0),
+    )
+
+
 class ShapeModel:
     """Base class of the models. Subclasses implement ``_build_graph`` and ``_unpack_states``."""
 
@@ -84,9 +93,19 @@ class ShapeModel:
     def _build_graph(self) -> ca.Function:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _unpack_states(self, states) -> dict:  # pragma: no cover - abstract
-        """Rows of the state matrix: arc_length, backbone, frames (9), twist_angle, torsion."""
-        raise NotImplementedError
+    def _unpack_states(self, states) -> dict:
+        """Rows of the state matrix. Every model so far uses the same state column
+        [s, p (3), R_B (9, column-major), m (3), theta (n), tau (n)]; a model with another layout
+        overrides this."""
+        n = self.n_tubes
+        return {
+            "arc_length": states[0, :],
+            "backbone": states[1:4, :],
+            "frames": states[4:13, :],
+            "internal_moment": states[13:16, :],
+            "twist_angle": states[16 : 16 + n, :],
+            "torsion": states[16 + n : 16 + 2 * n, :],
+        }
 
     @property
     def residual_function(self) -> ca.Function:

@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from .layout import arc_layout
-from .model import ShapeModel
+from .model import ShapeModel, skew
 
 FORMULATIONS = ("shooting", "paper")
 SOLVERS = ("newton", "lyapunov")
@@ -65,14 +65,6 @@ SOLVERS = ("newton", "lyapunov")
 #: its Taylor series; the remainder of the series there is < 3e-18, and the exact branch at the
 #: threshold has no cancellation (1 - cos is written as 2 sin^2).
 _SINC_TAYLOR_BELOW = 1e-2
-
-
-def _skew(v):
-    return ca.vertcat(
-        ca.horzcat(0, -v[2], v[1]),
-        ca.horzcat(v[2], 0, -v[0]),
-        ca.horzcat(-v[1], v[0], 0),
-    )
 
 
 def sinc_of_square(x2):
@@ -101,7 +93,7 @@ def arc_piece(u_xy, h):
     a = sinc_of_square(phi2)
     b = 0.5 * sinc_of_square(phi2 / 4) ** 2
     v = ca.vertcat(ux * h, uy * h, 0)
-    vx = _skew(v)
+    vx = skew(v)
     rotation = ca.SX.eye(3) + a * vx + b * (vx @ vx)
     displacement = ca.vertcat(h * h * b * uy, -h * h * b * ux, h * a)
     return rotation, displacement
@@ -250,7 +242,7 @@ class PCSModel(ShapeModel):
             theta + h * theta_rate,
             tau + h * tau_rate,
         )
-        return ca.Function(self.name + "_piece", inputs, [y_next], names, ["y_next"])
+        return ca.Function(self.name + "_piece", inputs, [y_next], names, ["y_next"], {"cse": True})
 
     def _layout_function(self) -> ca.Function:
         """(q, w, p) -> segment parameters, lengths, stiffnesses, tip moment and the lumped
@@ -286,6 +278,7 @@ class PCSModel(ShapeModel):
             ["q", "w", "p"],
             ["segment_parameters", "segment_lengths", "bending_stiffness", "torsional_stiffness",
              "tip_moment", "piece_forces"],
+            {"cse": True},
         )
 
     def _n_graph_unknowns(self) -> int:
@@ -348,16 +341,6 @@ class PCSModel(ShapeModel):
         }
         return self._graph_function(z, q, w, p, residual, states, extras)
 
-    def _unpack_states(self, states):
-        n = self.n_tubes
-        return {
-            "arc_length": states[0, :],
-            "backbone": states[1:4, :],
-            "frames": states[4:13, :],
-            "internal_moment": states[13:16, :],
-            "twist_angle": states[16 : 16 + n, :],
-            "torsion": states[16 + n : 16 + 2 * n, :],
-        }
 
     # --- guesses and solves --------------------------------------------------------------
     @property

@@ -38,13 +38,10 @@ def assert_columns_close(exact, finite_difference):
     assert np.all(error <= RELATIVE), error
 
 
-def test_actuation_jacobian_matches_central_differences(model, solution):
-    jac, _ = tip_jacobians(model, solution)
-    assert jac.shape == (6, 6)
-    assert solution.jacobian_actuation is jac
-    h = 1e-6
-    fd = np.zeros_like(jac)
-    for k in range(6):
+def actuation_differences(model, solution, h=1e-6):
+    """Central finite differences of the tip pose w.r.t. the actuation, warm-started solves."""
+    columns = []
+    for k in range(solution.actuation.q.size):
         poses = []
         for sign in (1, -1):
             q = solution.actuation.q.copy()
@@ -52,8 +49,15 @@ def test_actuation_jacobian_matches_central_differences(model, solution):
             solved = model.solve(cc.Actuation.from_q(q), solution.loads, guess=solution.unknowns)
             assert solved.converged
             poses.append(pose_change(solved, solution))
-        fd[:, k] = (poses[0] - poses[1]) / (2 * h)
-    assert_columns_close(jac, fd)
+        columns.append((poses[0] - poses[1]) / (2 * h))
+    return np.column_stack(columns)
+
+
+def test_actuation_jacobian_matches_central_differences(model, solution):
+    jac, _ = tip_jacobians(model, solution)
+    assert jac.shape == (6, 6)
+    assert solution.jacobian_actuation is jac
+    assert_columns_close(jac, actuation_differences(model, solution))
 
 
 def test_compliance_matches_central_differences(model, solution):
@@ -121,13 +125,4 @@ def test_pcc_jacobians_have_no_unknowns_and_zero_compliance():
     solution = pcc.solve(cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06)))
     jac, compliance = tip_jacobians(pcc, solution)
     np.testing.assert_array_equal(compliance, 0.0)
-    h = 1e-6
-    fd = np.zeros_like(jac)
-    for k in range(6):
-        poses = []
-        for sign in (1, -1):
-            q = solution.actuation.q.copy()
-            q[k] += sign * h
-            poses.append(pose_change(pcc.solve(cc.Actuation.from_q(q)), solution))
-        fd[:, k] = (poses[0] - poses[1]) / (2 * h)
-    assert_columns_close(jac, fd)
+    assert_columns_close(jac, actuation_differences(pcc, solution))
