@@ -28,6 +28,8 @@ PAPER = {"PCC": (0.0012, 0.0012), "PCS": (0.069, 0.0115), "Cosserat": (236.8, 72
 
 def _arguments(parser) -> None:
     parser.add_argument("--count", type=int, default=None, help="random configurations (default 50, quick 3)")
+    parser.add_argument("--paper-count", type=int, default=10,
+                        help="configurations for the paper-formulation rows (Newton on 3 x corners unknowns is slow)")
     parser.add_argument("--no-codegen", action="store_true", help="skip the generated-C rows")
 
 
@@ -66,9 +68,11 @@ def main(argv=None) -> dict:
     for case, loads in paper_load_cases().items():
         progress = Progress(count, f"table4 {case}", not args.no_progress)
         per_model = {label: [] for label in models}
-        for actuation in configurations:
+        for index, actuation in enumerate(configurations):
             reference = models[reference_label].solve(actuation, loads)
             for label, model in models.items():
+                if "paper formulation" in label and index >= args.paper_count:
+                    continue
                 sol = reference if label == reference_label else model.solve(actuation, loads)
                 per_model[label].append((sol.solve_time_s, sol.iterations, sol.converged,
                                          tip_error_percent(sol, reference) if reference.converged and sol.converged else np.nan))
@@ -76,7 +80,7 @@ def main(argv=None) -> dict:
         for label, values in per_model.items():
             times, iterations, converged, errors = (np.array(v) for v in zip(*values))
             rows.append({
-                "load_case": case, "model": label, "configurations": count, "converged": int(converged.sum()),
+                "load_case": case, "model": label, "configurations": len(values), "converged": int(converged.sum()),
                 "mean_time_s": times.mean(), "median_time_s": float(np.median(times)), "max_time_s": times.max(),
                 "mean_iterations": iterations.mean(), "mean_je_vs_cosserat_percent": float(np.nanmean(errors)) if np.any(np.isfinite(errors)) else float("nan"),
                 "max_je_vs_cosserat_percent": float(np.nanmax(errors)) if np.any(np.isfinite(errors)) else float("nan"),
