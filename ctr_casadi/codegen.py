@@ -84,6 +84,14 @@ class CodegenSettings:
     tip_jacobian_directions: int = 2
     """The same for the generated tip Jacobians (``<name>_jacobians``), which differentiate in
     2n + 6 + n_z directions: all at once makes the largest part of the C file."""
+    warm_chord_iterations: int = 4
+    """Chord steps per stage of ``<name>_warm_step`` (the controller step that carries the
+    shooting Jacobian, see ``warm_step_function``)."""
+    warm_broyden: bool = True
+    """In ``<name>_warm_step``, improve the chord matrix by Broyden's ("good", inverse form)
+    secant update after every chord step, and carry the updated matrix to the next call."""
+    with_warm_step: bool = True
+    """Also generate ``<name>_warm_step``."""
     derivative_directions: int = 2
     """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
     generated for this many directions at once and called repeatedly. Measured on the Cosserat
@@ -98,6 +106,8 @@ class CodegenSettings:
             raise ValueError(f"load_continuation_stages must be an integer >= 0, got {self.load_continuation_stages!r}")
         if int(self.chord_iterations) != self.chord_iterations or self.chord_iterations < 0:
             raise ValueError(f"chord_iterations must be an integer >= 0, got {self.chord_iterations!r}")
+        if int(self.warm_chord_iterations) != self.warm_chord_iterations or self.warm_chord_iterations < 0:
+            raise ValueError(f"warm_chord_iterations must be an integer >= 0, got {self.warm_chord_iterations!r}")
         for name in ("derivative_directions", "tip_jacobian_directions"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
@@ -153,6 +163,23 @@ def graph_wrapper(model: ShapeModel, derivative_directions: int, residual_only: 
     )
 
 
+def _rootfinder(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """The fast_newton rootfinder on the model's residual (one per model and tolerance, max_iter,
+    derivative directions: the solve and the warm step share it, and so share its C)."""
+    cache = model.__dict__.setdefault("_codegen_rootfinders", {})
+    key = (settings.tolerance, settings.max_iter, settings.derivative_directions)
+    if key not in cache:
+        cache[key] = ca.rootfinder(
+            model.name + "_fast_newton",
+            "fast_newton",
+            graph_wrapper(model, settings.derivative_directions, residual_only=True),
+            # abstolStep = 0: stop on the residual only, the same criterion as the Python solver.
+            # error_on_fail=False: in the virtual machine a failed solve must come back flagged, as in C.
+            {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": settings.max_iter, "error_on_fail": False},
+        )
+    return cache[key]
+
+
 def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) -> dict[str, ca.Function]:
     """The fast_newton solve Functions of ``model`` (cached on the model per settings).
 
@@ -166,14 +193,7 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     if key in cache:
         return cache[key]
     graph = model.graph
-    rootfinder = ca.rootfinder(
-        model.name + "_fast_newton",
-        "fast_newton",
-        graph_wrapper(model, settings.derivative_directions, residual_only=True),
-        # abstolStep = 0: stop on the residual only, the same criterion as the Python solver.
-        # error_on_fail=False: in the virtual machine a failed solve must come back flagged, as in C.
-        {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": settings.max_iter, "error_on_fail": False},
-    )
+    rootfinder = _rootfinder(model, settings)
     q = ca.MX.sym("q", graph.sparsity_in(1))
     w = ca.MX.sym("w", graph.sparsity_in(2))
     p_sym = ca.MX.sym("p", graph.sparsity_in(3))
@@ -257,6 +277,124 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     return cache[key]
 
 
+WARM_STEP_OUTPUTS = ("z", "tip_position", "tip_rotation", "jacobian", "residual_norm", "chord_steps", "stage",
+                     "converged")
+
+
+def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = None) -> ca.Function:
+    """``<model>_warm_step(q, w, [p,] z0, J0) -> (z, tip_position, tip_rotation, jacobian,
+    residual_norm, chord_steps, stage, converged)``: a controller step that carries the shooting
+    Jacobian (d residual / d z, n_z x n_z) from one call to the next (cached on the model).
+
+    Three stages, each run only if the one before missed the tolerance (short-circuiting
+    ``Function.conditional``):
+
+    0. chord Newton with the given J0: z_{k+1} = z_k - J0^-1 r(z_k), up to
+       ``settings.warm_chord_iterations`` steps, stopping at the first z_k with
+       max|r(z_k)| <= tolerance (one LU/QR of J0, then one residual evaluation per step). The
+       first step is the implicit-function predictor z0 - J0^-1 dr/dq dq to first order, without
+       forming dr/dq. ``jacobian`` returns J0 unchanged.
+    1. the exact Jacobian at z0, then the same chord steps from z0 with it; ``jacobian``
+       returns that fresh Jacobian.
+    2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
+       the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
+
+    ``converged`` is 1 iff the returned z has max|residual| <= tolerance and everything is finite
+    (the residual is evaluated at the returned z in every stage); ``chord_steps`` counts the
+    chord steps of the stage that returned (-1 for stage 2). Any J0 is safe: a singular or wrong
+    J0 (e.g. zeros on the first call) only sends the step to stage 1 or 2. The result agrees
+    with ``model.solve`` to the tolerance (a different iteration reaches the same root), not to
+    rounding, unless stage 2 ran (the same iterates as ``<name>_solve_tip``).
+    """
+    from dataclasses import replace
+
+    settings = settings or CodegenSettings()
+    cache = model.__dict__.setdefault("_codegen_warm_step_functions", {})
+    key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions,
+           settings.load_continuation_stages, settings.warm_chord_iterations, settings.warm_broyden)
+    if key in cache:
+        return cache[key]
+    graph = model.graph
+    n_z = model.n_unknowns
+    # The rootfinder's own Jacobian Function (jacobian, residual): the same C as the solve's.
+    jacobian_and_residual = _rootfinder(model, settings).get_function("jac_g_x")
+    plain = replace(settings, specialize=False, chord_iterations=0)
+    newton_tip = solve_functions(model, plain)["solve_tip"]
+    chord_steps = settings.warm_chord_iterations
+    # The small dense inverse as explicit SX (QR): a singular J gives inf/NaN, which the finite
+    # check catches (an MX linear solver would make the whole evaluation fail instead).
+    J_sx = ca.SX.sym("J", n_z, n_z)
+    invert = ca.Function(model.name + "_dense_inverse", [J_sx], [ca.solve(J_sx, ca.SX.eye(n_z))], {"cse": True})
+
+    def symbols():
+        """(z, q, w, p, z0, H ~ J^-1, J, previous step dz, previous residual r)."""
+        return [ca.MX.sym("z", n_z), ca.MX.sym("q", graph.sparsity_in(1)), ca.MX.sym("w", graph.sparsity_in(2)),
+                ca.MX.sym("p", graph.sparsity_in(3)), ca.MX.sym("z0", n_z), ca.MX.sym("H", n_z, n_z),
+                ca.MX.sym("J", n_z, n_z), ca.MX.sym("dz", n_z), ca.MX.sym("r", graph.sparsity_out(0))]
+
+    def evaluate(z, q, w, p):
+        """Residual, tip pose, max-abs residual and the converged flag at z (one graph call)."""
+        out = graph.call({"z": z, "q": q, "w": w, "p": p})
+        residual = out["residual"]
+        finite = _finite_flag(z, residual)
+        norm = ca.if_else(finite, ca.mmax(ca.fabs(residual)), ca.inf)
+        return residual, out["tip_position"], out["tip_rotation"], norm, ca.logic_and(norm <= settings.tolerance, finite)
+
+    def chord_chain(stage: int, tail: ca.Function) -> ca.Function:
+        """Level functions (z, q, w, p, z0, H, J, dz, r) -> outputs, innermost first. Level k
+        evaluates r(z_k) and returns z_k if converged; else (k > 0, ``warm_broyden``) it updates
+        H ~ J^-1 by the "good" Broyden rank-one (Sherman-Morrison) update with the previous step
+        (dz, r) and steps on, z_{k+1} = z_k - H r(z_k); the last level calls ``tail`` instead."""
+        following = tail
+        for level in reversed(range(chord_steps + 1)):
+            inputs = symbols()
+            z, q, w, p, z0, H, J, dz, r_prev = inputs
+            residual, tip, rotation, norm, ok = evaluate(z, q, w, p)
+            updated = level > 0 and settings.warm_broyden
+            if updated:
+                Hy = H @ (residual - r_prev)
+                H = H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy)
+            # The matrix to carry on: J itself unless a secant update changed H.
+            done = [z, tip, rotation, invert(H) if updated else J, norm, ca.MX(level), ca.MX(stage), ok]
+            placeholders = [ca.MX.sym(f"out_{k}", v.sparsity()) for k, v in enumerate(done)]
+            more = symbols()
+            step_on = ca.Function(f"{model.name}_warm_s{stage}_l{level}_on", [*more, *placeholders], following(*more))
+            keep = ca.Function(f"{model.name}_warm_s{stage}_l{level}_keep", [*more, *placeholders], placeholders)
+            switch = ca.Function.conditional(f"{model.name}_warm_s{stage}_l{level}", [step_on], keep)
+            step = -H @ residual
+            z_next = z + step if level < chord_steps else z
+            following = ca.Function(f"{model.name}_warm_s{stage}_l{level}_eval", inputs,
+                                    switch(ok, z_next, q, w, p, z0, H, J, step, residual, *done))
+        return following
+
+    # Stage 2: the full solve from z0, then the exact Jacobian at its result.
+    z, q, w, p, z0, H, J, dz, r = inputs = symbols()
+    z_n, tip_n, rotation_n, norm_n, ok_n = newton_tip(q, w, p, z0)
+    jacobian_n = ca.densify(jacobian_and_residual(z_n, q, w, p)[0])
+    newton_stage = ca.Function(model.name + "_warm_newton", inputs,
+                               [z_n, tip_n, rotation_n, jacobian_n, norm_n, ca.MX(-1), ca.MX(2), ok_n])
+    refreshed_chain = chord_chain(1, newton_stage)
+    # Stage 1: a fresh Jacobian at z0 (the previous root, near; the last chord iterate may be far
+    # off when J0 was bad), then chord steps from z0 with it.
+    z, q, w, p, z0, H, J, dz, r = inputs = symbols()
+    jacobian_1 = ca.densify(jacobian_and_residual(z0, q, w, p)[0])
+    refresh_stage = ca.Function(model.name + "_warm_refresh", inputs,
+                                refreshed_chain(z0, q, w, p, z0, invert(jacobian_1), jacobian_1, dz, r))
+    first_chain = chord_chain(0, refresh_stage)
+    # Stage 0 from the caller's J0.
+    q, w, p_sym, z0 = symbols()[1:5]
+    J0 = ca.MX.sym("J0", n_z, n_z)
+    p = ca.DM(model.robot.design_vector()) if settings.specialize else p_sym
+    n_r = graph.sparsity_out(0).nnz()
+    out = first_chain(z0, q, w, p, z0, invert(J0), J0, ca.DM.zeros(n_z), ca.DM.zeros(n_r))
+    inputs, in_names = ([q, w, z0, J0], ["q", "w", "z0", "J0"]) if settings.specialize else (
+        [q, w, p_sym, z0, J0], ["q", "w", "p", "z0", "J0"])
+    name = model.name + ("_spec" if settings.specialize else "")
+    function = ca.Function(name + "_warm_step", inputs, list(out), in_names, list(WARM_STEP_OUTPUTS))
+    cache[key] = function
+    return function
+
+
 def _specialized(function: ca.Function, design: np.ndarray) -> ca.Function:
     """``function(q, w, p, z)`` with p fixed to ``design``: inputs (q, w, z)."""
     q, w, z = (ca.MX.sym(function.name_in(k), function.sparsity_in(k)) for k in (0, 1, 3))
@@ -272,13 +410,22 @@ def generated_functions(model: ShapeModel, settings: CodegenSettings) -> list[ca
     """Every Function that goes into the library, named as in C (before the library prefix)."""
     from .jacobians import tip_jacobian_function
 
+    return list(generated_function_roles(model, settings).values())
+
+
+def generated_function_roles(model: ShapeModel, settings: CodegenSettings) -> dict[str, ca.Function]:
+    """Role ("solve", "solve_tip", ["jacobians"], ["warm_step"]) -> Function of the library."""
+    from .jacobians import tip_jacobian_function
+
     solves = solve_functions(model, settings)
-    functions = [solves["solve"], solves["solve_tip"]]
+    functions = {"solve": solves["solve"], "solve_tip": solves["solve_tip"]}
     if settings.with_jacobians:
         jac = tip_jacobian_function(model, settings.tip_jacobian_directions)
         if settings.specialize:
             jac = _specialized(jac, model.robot.design_vector())
-        functions.append(jac)
+        functions["jacobians"] = jac
+    if settings.with_warm_step:
+        functions["warm_step"] = warm_step_function(model, settings)
     return functions
 
 
@@ -491,6 +638,27 @@ def _controller_header(model: ShapeModel, name: str, functions: dict, settings: 
             "}",
             "",
         ]
+    if "warm_step" in functions:
+        lines += [
+            "/* Controller step that carries the shooting Jacobian J (N_Z x N_Z, column-major) from call to",
+            "   call: chord (Broyden-updated) steps with J_guess first, then with a fresh Jacobian, then the",
+            "   full solve; pass the returned J_out (and z_out) to the next call. On the first call pass",
+            "   J_guess = zeros: it only costs the fallback. stage (0, 1, 2) says which ran. Outputs must not",
+            "   alias inputs (CasADi reads inputs while writing outputs). ALWAYS check *converged. */",
+            f"static inline int {name}_warm_step_call({name}_workspace *ws, const double *q, const double *w,",
+            f"    {p_arg}const double *z_guess, const double *J_guess, double *z_out, double *tip_position,",
+            "    double *tip_rotation, double *J_out, double *residual_norm, double *chord_steps, double *stage,",
+            "    double *converged) {",
+            "  int i = 0;",
+            "  ws->arg[i++] = q; ws->arg[i++] = w;",
+            p_set,
+            "  ws->arg[i++] = z_guess; ws->arg[i++] = J_guess;",
+            "  ws->res[0] = z_out; ws->res[1] = tip_position; ws->res[2] = tip_rotation; ws->res[3] = J_out;",
+            "  ws->res[4] = residual_norm; ws->res[5] = chord_steps; ws->res[6] = stage; ws->res[7] = converged;",
+            "  return ws->eval(ws->arg, ws->res, ws->iw, ws->w, ws->mem);",
+            "}",
+            "",
+        ]
     lines += ["#endif", ""]
     return "\n".join(line for line in lines if line is not None)
 
@@ -531,11 +699,11 @@ def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings:
         raise ValueError(f"name must be a C identifier (letters, digits, _), got {name!r}")
     compiler, cflags = settings.resolved_compiler(), settings.resolved_cflags()
 
-    base = generated_functions(model, settings)
-    roles = ["solve", "solve_tip", "jacobians"][: len(base)]
-    c_names = {"solve": f"{name}_solve", "solve_tip": f"{name}_solve_tip", "jacobians": f"{name}_jacobians"}
+    by_role = generated_function_roles(model, settings)
+    roles = list(by_role)
+    c_names = {role: f"{name}_{role}" for role in roles}
     functions = []
-    for role, f in zip(roles, base):
+    for role, f in by_role.items():
         k_in, k_out = f.n_in(), f.n_out()
         args = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(k_in)]
         out = f.call(args)

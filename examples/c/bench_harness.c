@@ -8,7 +8,12 @@
  *   cold  every call uses its record as given;
  *   warm  calls run in record order and each call's last input (the guess z0) is replaced by
  *         the previous call's first output (the unknowns z), from record 1 on;
- *   fixed the same as cold (for functions without a guess).
+ *   fixed the same as cold (for functions without a guess);
+ *   carry  for <name>_warm_step(..., z0, J0) -> (z, tip, R, J, ...): calls run in record order and
+ *         the last two inputs (z0, J0) are replaced by the previous call's outputs 0 and 3 (z, J),
+ *         from record 1 on (record 0 gives the starting z0 and J0, e.g. zeros);
+ *   carry2 the same, but z0 is extrapolated linearly from the two previous calls,
+ *         z0 = 2 z_{k-1} - z_{k-2} (from record 2 on; record 1 uses z_0).
  * The path is run REPEATS times; each call is timed with CLOCK_MONOTONIC. OUTPUT.bin receives
  * the outputs (all, concatenated) of the last repetition, one record per call. Prints one JSON
  * line: median/mean/min microseconds per call, calls, and how many calls reported converged
@@ -58,6 +63,7 @@ int main(int argc, char **argv) {
   }
   const char *fname = argv[2], *mode = argv[3];
   int warm = strcmp(mode, "warm") == 0, repeats = atoi(argv[6]);
+  int carry = strcmp(mode, "carry") == 0 || strcmp(mode, "carry2") == 0, extrapolate = strcmp(mode, "carry2") == 0;
   void *lib = dlopen(argv[1], RTLD_NOW);
   if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
   eval_t eval = (eval_t)symbol(lib, fname, "");
@@ -75,7 +81,12 @@ int main(int argc, char **argv) {
   casadi_int in_size = 0, out_size = 0, in_off[64], out_off[64];
   for (casadi_int i = 0; i < n_in; ++i) { in_off[i] = in_size; in_size += nnz(sp_in(i)); }
   for (casadi_int i = 0; i < n_out; ++i) { out_off[i] = out_size; out_size += nnz(sp_out(i)); }
-  casadi_int n_z = nnz(sp_in(n_in - 1));
+  casadi_int n_z = nnz(sp_in(carry ? n_in - 2 : n_in - 1));
+  casadi_int n_j = carry ? nnz(sp_in(n_in - 1)) : 0;
+  if (carry && (n_out < 4 || nnz(sp_out(3)) != n_j || nnz(sp_out(0)) != n_z)) {
+    fprintf(stderr, "mode %s needs outputs z (0) and J (3) matching inputs z0, J0\n", mode);
+    return 2;
+  }
 
   FILE *f = fopen(argv[4], "rb");
   if (!f) { perror(argv[4]); return 2; }
@@ -85,7 +96,7 @@ int main(int argc, char **argv) {
   double *input = malloc(sizeof(double) * S * in_size), *output = malloc(sizeof(double) * S * out_size);
   if (fread(input, sizeof(double), S * in_size, f) != (size_t)(S * in_size)) { fprintf(stderr, "short input\n"); return 2; }
   fclose(f);
-  double *guess = malloc(sizeof(double) * (n_z + 1));
+  double *guess = malloc(sizeof(double) * (n_z + 1)), *carried = malloc(sizeof(double) * (n_j + 1));
   double *times = malloc(sizeof(double) * S * repeats);
   long converged = 0;
   for (int rep = 0; rep < repeats; ++rep) {
@@ -96,6 +107,18 @@ int main(int argc, char **argv) {
       if (warm && k > 0) {
         memcpy(guess, output + (k - 1) * out_size + out_off[0], sizeof(double) * n_z);
         arg[n_in - 1] = guess;
+      }
+      if (carry && k > 0) {
+        const double *previous = output + (k - 1) * out_size;
+        if (extrapolate && k > 1) {
+          const double *before = output + (k - 2) * out_size;
+          for (casadi_int i = 0; i < n_z; ++i) guess[i] = 2.0 * previous[out_off[0] + i] - before[out_off[0] + i];
+        } else {
+          memcpy(guess, previous + out_off[0], sizeof(double) * n_z);
+        }
+        memcpy(carried, previous + out_off[3], sizeof(double) * n_j);
+        arg[n_in - 2] = guess;
+        arg[n_in - 1] = carried;
       }
       for (casadi_int i = 0; i < n_out; ++i) res[i] = out + out_off[i];
       struct timespec t0, t1;
