@@ -197,3 +197,81 @@ def test_chord_variant_agrees_to_the_tolerance(model):
         np.testing.assert_allclose(np.asarray(tip).ravel(), reference.tip_position, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="chord_iterations"):
         CodegenSettings(chord_iterations=-1)
+
+
+def scalar(value) -> float:
+    return float(np.asarray(value).ravel()[0])
+
+
+def nearby_path(count=4):
+    return [cc.Actuation(alpha=(0.01 * k, 0.4 + 0.01 * k, 0.8 + 0.01 * k), beta=(0.12 - 5e-5 * k, 0.07 - 5e-5 * k, 0.06 - 5e-5 * k))
+            for k in range(count)]
+
+
+def test_warm_step_carries_the_jacobian(model, generated):
+    # A controller path: the first call gets J0 = 0 (singular: chord impossible), later calls the
+    # previous call's J. C equals the virtual machine to rounding; both reach the Python root.
+    loads = cc.presets.table3_loads()
+    path = nearby_path()
+    vm = cc.codegen.warm_step_function(model, generated.settings)
+    c = generated.function("warm_step")
+    assert c.name_out() == list(cc.codegen.WARM_STEP_OUTPUTS)
+    z = model.solve(path[0], loads).unknowns
+    J = np.zeros((model.n_unknowns, model.n_unknowns))
+    stages = []
+    for actuation in path[1:]:
+        q, w, p = model.encode(actuation, loads)
+        out = [np.asarray(v) for v in c.call([q, w, p, z, J])]
+        reference = [np.asarray(v) for v in vm.call([q, w, p, z, J])]
+        for a, b in zip(out, reference):
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        named = dict(zip(c.name_out(), out))
+        assert scalar(named["converged"]) == 1.0 and scalar(named["residual_norm"]) <= generated.settings.tolerance
+        residual = np.asarray(model.residual_function(named["z"], q, w, p)).ravel()
+        assert scalar(named["residual_norm"]) == pytest.approx(np.abs(residual).max(), rel=0, abs=1e-15)
+        python = model.solve(actuation, loads, guess=z)
+        # Two different iterations to residuals <= tol: |z - z_python| <= |J^-1| (|r| + |r_python|).
+        exact = np.asarray(model.shooting_jacobian_function(python.unknowns, q, w, p))
+        bound = np.linalg.norm(np.linalg.inv(exact), np.inf) * (scalar(named["residual_norm"]) + python.residual_norm)
+        assert np.abs(named["z"].ravel() - python.unknowns).max() <= bound * 1.01 + 1e-14
+        np.testing.assert_allclose(named["tip_position"].ravel(), python.tip_position, rtol=0, atol=1e-9)
+        stages.append(int(scalar(named["stage"])))
+        z, J = named["z"].ravel(), named["jacobian"]
+    assert stages[0] == 1  # J0 = 0 -> a fresh Jacobian
+    assert stages[1:] == [0] * (len(stages) - 1)  # then the carried J suffices
+
+
+def test_warm_step_falls_back_to_the_full_solve(model):
+    # No chord steps: both chord stages only test the guess, so the full solve runs; it takes the
+    # same iterates as the Python Newton solve and returns the exact Jacobian at its root.
+    loads = cc.presets.table3_loads()
+    path = nearby_path(2)
+    start = model.solve(path[0], loads)
+    step = cc.codegen.warm_step_function(model, CodegenSettings(warm_chord_iterations=0))
+    q, w, p = model.encode(path[1], loads)
+    bad_jacobian = 100.0 * np.eye(model.n_unknowns)
+    named = dict(zip(step.name_out(), step.call([q, w, p, start.unknowns, bad_jacobian])))
+    python = model.solve(path[1], loads, guess=start.unknowns)
+    assert int(scalar(named["stage"])) == 2 and scalar(named["converged"]) == 1.0
+    np.testing.assert_allclose(np.asarray(named["z"]).ravel(), python.unknowns, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-12)
+    exact = np.asarray(model.shooting_jacobian_function(python.unknowns, q, w, p))
+    np.testing.assert_allclose(np.asarray(named["jacobian"]), exact, rtol=0, atol=1e-12 * np.abs(exact).max())
+    # One chord step with a wrong J is not enough: stage 0 must not claim convergence.
+    step = cc.codegen.warm_step_function(model, CodegenSettings(warm_chord_iterations=1))
+    named = dict(zip(step.name_out(), step.call([q, w, p, start.unknowns, bad_jacobian])))
+    assert int(scalar(named["stage"])) >= 1 and scalar(named["converged"]) == 1.0
+    np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-9)
+
+
+def test_warm_step_reports_failure(model):
+    # Every stage too weak for a cold loaded start: the flag must say so.
+    weak = CodegenSettings(warm_chord_iterations=1, max_iter=1, load_continuation_stages=0)
+    step = cc.codegen.warm_step_function(model, weak)
+    q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
+    zeros = np.zeros(model.n_unknowns)
+    named = dict(zip(step.name_out(), step.call([q, w, p, zeros, np.zeros((zeros.size, zeros.size))])))
+    assert scalar(named["converged"]) == 0.0 and int(scalar(named["stage"])) == 2
+    assert not scalar(named["residual_norm"]) <= 1e-9
+    with pytest.raises(ValueError, match="warm_chord_iterations"):
+        CodegenSettings(warm_chord_iterations=-1)
