@@ -30,7 +30,7 @@ def parse_arguments(name: str, description: str, argv=None, extra=None) -> argpa
     parser.add_argument("--quick", action="store_true", help="small version of the study (used by the test suite)")
     parser.add_argument(
         "--output", type=Path, default=STUDIES_DIR / name / "output",
-        help="folder for the tables (CSV, Markdown) and figures (PNG) (default: studies/%(prog)s/output)",
+        help=f"folder for the tables (CSV, Markdown) and figures (PNG) (default: studies/{name}/output)",
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random configurations")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
