@@ -76,8 +76,12 @@ def model_cases(settings: BenchSettings):
         for order in (1, 2):
             for pieces in (5, 10):
                 cases.append((f"PCS o{order}, {pieces} pcs", lambda r, o=order, n=pieces: PCSModel(r, pieces_per_section=n, order=o)))
+        # The controller case: Table 3 has tip forces only, so no point-force slots (the default 2
+        # slots add 2 zero-length segments, i.e. 10 of 40 pieces at 5 pieces per section).
+        cases.append(("PCS o2, 5 pcs, 0 slots", lambda r: PCSModel(r, pieces_per_section=5, order=2, point_force_slots=0)))
     if settings.include_cosserat:
         cases.append(("Cosserat, 40 steps", lambda r: CosseratModel(r, steps_per_segment=40)))
+        cases.append(("Cosserat, 40 steps, 0 slots", lambda r: CosseratModel(r, steps_per_segment=40, point_force_slots=0)))
     return cases
 
 
@@ -220,9 +224,33 @@ def bench_model(label, model, path, loads, reference_tip, settings: BenchSetting
                                     sum(jacobians.nnz_out(k) for k in range(jacobians.n_out())))
             row["C tip Jacobians [us]"] = stats["median_us"]
 
+            # The warm step carrying the shooting Jacobian (codegen.warm_step_function): J0 = 0 at
+            # the first record, then each call gets the previous call's z and J ("carry"), or a
+            # z extrapolated from the two previous calls ("carry2").
+            warm_step = generated.function("warm_step")
+            n_z = model.n_unknowns
+            step_records = [np.concatenate([*arguments(k, chain[0] if k == 0 else np.zeros(n_z)), np.zeros(n_z * n_z)])
+                            for k in range(len(path))]
+            step_out = sum(warm_step.nnz_out(k) for k in range(warm_step.n_out()))
+            offsets = np.cumsum([0] + [warm_step.nnz_out(k) for k in range(warm_step.n_out())])
+            stage_column = offsets[warm_step.name_out().index("stage")]
+            for mode, label_mode in (("carry", "C warm step, carried J"), ("carry2", "C warm step, carried J + extrapolated z")):
+                stats, outputs = _run_harness(harness, generated, "warm_step", step_records, mode, settings.repeats, step_out)
+                row[label_mode + " [us]"] = stats["median_us"]
+                row[label_mode + " converged"] = f"{stats['converged']}/{stats['records']}"
+                stages = outputs[1:, stage_column].astype(int)
+                row[label_mode + " stages 0/1/2"] = "/".join(str(int((stages == s).sum())) for s in range(3))
+                if mode == "carry":
+                    row["warm step vs Python warm tip [um]"] = float(
+                        np.abs(outputs[:, n_z : n_z + 3] - python_tips).max() * 1e6)
+            # One graph evaluation at a converged z (the floor of any warm step that checks its
+            # residual): the warm step's first record, J0 = 0 but z0 already the root.
+            stats, _ = _run_harness(harness, generated, "warm_step", step_records[:1] * 50, "cold", settings.repeats, step_out)
+            row["C one residual + tip evaluation [us]"] = stats["median_us"]
+
             # The same warm path with the chord-Newton first attempt (CodegenSettings.chord_iterations).
             chord = generate(model, out_dir=build_dir, derivative_directions=directions,
-                             chord_iterations=CHORD_ITERATIONS, with_jacobians=False)
+                             chord_iterations=CHORD_ITERATIONS, with_jacobians=False, with_warm_step=False)
             stats, outputs = _run_harness(harness, chord, "solve_tip", records, "warm", settings.repeats, n_out)
             row[f"C warm, chord {CHORD_ITERATIONS} [us]"] = stats["median_us"]
             row[f"C warm, chord {CHORD_ITERATIONS} converged"] = f"{stats['converged']}/{stats['records']}"
@@ -259,6 +287,14 @@ ROWS = [
     ("C warm, chord 6 [us]", "{:.1f}"),
     ("C warm, chord 6 converged", "{}"),
     ("chord vs Python warm tip [um]", "{:.1e}"),
+    ("C warm step, carried J [us]", "{:.1f}"),
+    ("C warm step, carried J converged", "{}"),
+    ("C warm step, carried J stages 0/1/2", "{}"),
+    ("C warm step, carried J + extrapolated z [us]", "{:.1f}"),
+    ("C warm step, carried J + extrapolated z converged", "{}"),
+    ("C warm step, carried J + extrapolated z stages 0/1/2", "{}"),
+    ("warm step vs Python warm tip [um]", "{:.1e}"),
+    ("C one residual + tip evaluation [us]", "{:.1f}"),
     ("C tip Jacobians [us]", "{:.1f}"),
     ("batch [solves/s]", "{:.0f}"),
     ("batch converged", "{}"),
@@ -313,7 +349,7 @@ def main(argv=None) -> None:
     reference_tip = CosseratModel(robot, steps_per_segment=160).solve(path[0], loads).tip_position
     cases = model_cases(settings)
     if args.quick:
-        cases = [c for c in cases if c[0].startswith("PCS o2, 5")] or cases[:1]
+        cases = [c for c in cases if c[0] == "PCS o2, 5 pcs, 0 slots"] or cases[:1]
     rows = []
     for label, build in cases:
         print(f"benchmarking {label} ...", flush=True)

@@ -84,7 +84,7 @@ class CodegenSettings:
     tip_jacobian_directions: int = 2
     """The same for the generated tip Jacobians (``<name>_jacobians``), which differentiate in
     2n + 6 + n_z directions: all at once makes the largest part of the C file."""
-    warm_chord_iterations: int = 4
+    warm_chord_iterations: int = 6
     """Chord steps per stage of ``<name>_warm_step`` (the controller step that carries the
     shooting Jacobian, see ``warm_step_function``)."""
     warm_broyden: bool = True
