@@ -116,7 +116,7 @@ def sweep_settings(quick: bool) -> DesignSettings:
     """The design problem of each start (small in quick mode)."""
     if quick:
         return DesignSettings(pieces_per_section=1, target_count=2, max_iter=12, initial_samples=15)
-    return DesignSettings(pieces_per_section=3, target_count=8, max_iter=200, initial_samples=120)
+    return DesignSettings(pieces_per_section=2, target_count=4, max_iter=100, initial_samples=60)
 
 
 def sweep_starts(count: int, seed: int) -> np.ndarray:
