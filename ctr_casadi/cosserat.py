@@ -23,7 +23,7 @@ from __future__ import annotations
 import casadi as ca
 
 from .layout import arc_layout
-from .model import ShapeModel, skew
+from .model import ShapeModel, check_nodes_per_segment, skew
 
 
 class CosseratModel(ShapeModel):
@@ -32,9 +32,7 @@ class CosseratModel(ShapeModel):
     name = "cosserat"
 
     def __init__(self, robot, steps_per_segment: int = 40, point_force_slots: int = 2, settings=None):
-        if int(steps_per_segment) != steps_per_segment or steps_per_segment < 1:
-            raise ValueError(f"steps_per_segment must be an integer >= 1, got {steps_per_segment!r}")
-        self.steps_per_segment = int(steps_per_segment)
+        self.steps_per_segment = check_nodes_per_segment("steps_per_segment", steps_per_segment)
         super().__init__(robot, point_force_slots=point_force_slots, settings=settings)
 
     # --- physics -------------------------------------------------------------------------

@@ -23,6 +23,18 @@ from .solution import Solution
 from .solver import NewtonSolver, SolverSettings
 
 
+#: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
+#: the output grows with it (10 000 nodes per segment is already far past any accuracy need).
+MAX_NODES_PER_SEGMENT = 10_000
+
+
+def check_nodes_per_segment(name: str, value) -> int:
+    """Validate a steps/pieces-per-segment count: an integer in [1, MAX_NODES_PER_SEGMENT]."""
+    if isinstance(value, bool) or int(value) != value or not 1 <= value <= MAX_NODES_PER_SEGMENT:
+        raise ValueError(f"{name} must be an integer in [1, {MAX_NODES_PER_SEGMENT}], got {value!r}")
+    return int(value)
+
+
 def skew(v):
     """The cross-product matrix [v]x of a 3-vector (SX/MX/DM)."""
     return ca.vertcat(

@@ -56,7 +56,7 @@ import casadi as ca
 import numpy as np
 
 from .layout import arc_layout
-from .model import ShapeModel, skew
+from .model import ShapeModel, check_nodes_per_segment, skew
 
 FORMULATIONS = ("shooting", "paper")
 SOLVERS = ("newton", "lyapunov")
@@ -132,8 +132,7 @@ class PCSModel(ShapeModel):
         point_force_slots: int = 2,
         settings=None,
     ):
-        if int(pieces_per_section) != pieces_per_section or pieces_per_section < 1:
-            raise ValueError(f"pieces_per_section must be an integer >= 1, got {pieces_per_section!r}")
+        check_nodes_per_segment("pieces_per_section", pieces_per_section)
         if order not in (1, 2):
             raise ValueError(f"order must be 1 (the paper's scheme) or 2 (midpoint strain), got {order!r}")
         if formulation not in FORMULATIONS:
