@@ -305,6 +305,23 @@ ROWS = [
 ]
 
 
+NOTES = [
+    "Notes (how to read the rows):",
+    "",
+    "- *C warm*: `<name>_solve_tip` warm-started from the previous z (fast_newton: a Jacobian per "
+    "iteration). *C warm step, carried J*: `<name>_warm_step` given the previous call's z and "
+    "shooting Jacobian J (J0 = 0 at the first record); stage 0 = Broyden-updated chord steps with the "
+    "carried J, 1 = a fresh Jacobian at z0 then chord steps, 2 = the full solve. *+ extrapolated z*: "
+    "the same with z0 = 2 z_(k-1) - z_(k-2) (a predictor a controller on a smooth path can use).",
+    "- *C one residual + tip evaluation*: the warm step at an already converged z (one graph call): the "
+    "floor of any step that checks its own residual.",
+    "- *0 slots*: the model built with `point_force_slots=0` (Table 3 has tip forces only); the default "
+    "2 slots add 2 zero-length segments (PCS: 40 instead of 30 pieces at 5 per section).",
+    "- Timings are wall-clock medians of one run; other processes on the 2 cores inflate them (the batch "
+    "most), so compare rows within one run.",
+]
+
+
 def markdown_table(rows: list[dict], settings: BenchSettings) -> str:
     """The results as a Markdown table (metrics as rows, models as columns)."""
     lines = [
@@ -325,7 +342,7 @@ def markdown_table(rows: list[dict], settings: BenchSettings) -> str:
             value = r.get(key)
             cells.append("n/a" if value is None else fmt.format(value))
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
-    lines.append("")
+    lines += ["", *NOTES, ""]
     return "\n".join(lines)
 
 
