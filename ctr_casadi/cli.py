@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 
 import numpy as np
@@ -41,6 +42,23 @@ def _finite_float(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return value
+
+
+def check_output_path(option: str, path, suffixes: tuple[str, ...]) -> None:
+    """Fail before any work if an output file cannot be written (suffix, existing folder)."""
+    if path is None:
+        return
+    text = str(path)
+    if not text.lower().endswith(suffixes):
+        raise ValueError(f"{option} must end in {' or '.join(suffixes)}, got {text!r}")
+    folder = os.path.dirname(os.path.abspath(text))
+    if not os.path.isdir(folder):
+        raise ValueError(f"{option}: folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"{option}: folder {folder!r} is not writable")
+
+
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,7 +106,10 @@ def _loads_from(args) -> Loads:
             raise ValueError(f"--tip-force TUBE must be a tube index (int), got {tube!r}") from None
         if index in tip_forces:
             raise ValueError(f"--tip-force names tube {index} twice")
-        tip_forces[index] = tuple(_finite_float(f) for f in force)
+        try:
+            tip_forces[index] = tuple(_finite_float(f) for f in force)
+        except argparse.ArgumentTypeError as error:
+            raise ValueError(f"--tip-force {tube}: {error}") from None
     gravity = None
     if args.gravity is not None:
         if len(args.gravity) not in (0, 3):
@@ -105,7 +126,7 @@ def _loads_from(args) -> Loads:
 
 def _report(sol, args, title: str, robot=None, compare=()) -> int:
     if args.json:
-        print(json.dumps(sol.to_dict()))
+        print(json.dumps(sol.to_dict(), allow_nan=False))
     else:
         x, y, z = sol.tip_position * 1e3
         print(f"{title}")
@@ -130,6 +151,7 @@ def _report(sol, args, title: str, robot=None, compare=()) -> int:
 def _run_solve(args) -> int:
     if args.robot not in ROBOTS:
         raise ValueError(f"--robot must be one of {sorted(ROBOTS)}, got {args.robot!r}")
+    check_output_path("--plot", args.plot, PLOT_SUFFIXES)
     robot = ROBOTS[args.robot]()
     actuation = Actuation(args.alpha, args.beta)
     loads = _loads_from(args)
@@ -140,6 +162,7 @@ def _run_solve(args) -> int:
 
 
 def _run_demo(args) -> int:
+    check_output_path("--plot", args.plot, PLOT_SUFFIXES)
     robot = presets.table2()
     model = make_model(args, robot)
     actuation, loads = presets.demo_actuation(), presets.table3_loads()
@@ -186,7 +209,10 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.run(args)
-    except ValueError as error:
+    except (ValueError, argparse.ArgumentTypeError) as error:
+        print(f"ctr-casadi: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:  # e.g. the disk filled up while writing an output
         print(f"ctr-casadi: error: {error}", file=sys.stderr)
         return 2
 

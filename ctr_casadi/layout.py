@@ -122,12 +122,6 @@ class ArcLayout:
     distributed_force: object
     gravity: object
 
-    @property
-    def total_force(self):
-        """n(0): the sum of every applied force [N]."""
-        first = self.segments[0]
-        return first.force_at_end + first.force_per_length * first.length
-
 
 def arc_layout(q, w, p, n_tubes: int, point_force_slots: int) -> ArcLayout:
     """Cut the exposed robot at its transition points (all symbolic in q, w, p: SX or MX)."""

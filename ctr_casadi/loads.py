@@ -12,7 +12,7 @@ unused slot is a zero force at s = 0.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -41,6 +41,8 @@ class Loads:
 
     def __post_init__(self):
         tips = {}
+        if self.tip_forces is not None and not isinstance(self.tip_forces, Mapping):
+            raise ValueError(f"tip_forces must be a mapping {{tube_index: (fx, fy, fz)}}, got {self.tip_forces!r}")
         for key, force in dict(self.tip_forces or {}).items():
             if isinstance(key, bool) or not isinstance(key, (int, np.integer)):
                 raise ValueError(f"tip_forces keys must be tube indices (int), got {key!r}")
@@ -49,7 +51,11 @@ class Loads:
         if self.tip_moment is not None:
             object.__setattr__(self, "tip_moment", _vector("tip_moment", self.tip_moment, 3))
         points = []
-        for k, item in enumerate(self.point_forces):
+        try:
+            point_items = list(self.point_forces or ())
+        except TypeError:
+            raise ValueError(f"point_forces must be a sequence of (s, (fx, fy, fz)), got {self.point_forces!r}") from None
+        for k, item in enumerate(point_items):
             try:
                 s, force = item
             except (TypeError, ValueError):

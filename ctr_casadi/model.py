@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from .loads import Loads, load_vector_size
-from .robot import TUBE_PARAMETERS, Actuation, Robot
+from .robot import TUBE_PARAMETERS, Actuation, Robot, integer
 from .solution import Solution
 from .solver import NewtonSolver, SolverSettings
 
@@ -30,9 +30,7 @@ MAX_NODES_PER_SEGMENT = 10_000
 
 def check_nodes_per_segment(name: str, value) -> int:
     """Validate a steps/pieces-per-segment count: an integer in [1, MAX_NODES_PER_SEGMENT]."""
-    if isinstance(value, bool) or int(value) != value or not 1 <= value <= MAX_NODES_PER_SEGMENT:
-        raise ValueError(f"{name} must be an integer in [1, {MAX_NODES_PER_SEGMENT}], got {value!r}")
-    return int(value)
+    return integer(name, value, 1, MAX_NODES_PER_SEGMENT)
 
 
 def skew(v):
@@ -52,8 +50,9 @@ class ShapeModel:
     def __init__(self, robot: Robot, point_force_slots: int = 2, settings: SolverSettings | None = None):
         if not isinstance(robot, Robot):
             raise ValueError(f"robot must be a ctr_casadi.Robot, got {type(robot).__name__}")
-        if int(point_force_slots) != point_force_slots or point_force_slots < 0:
-            raise ValueError(f"point_force_slots must be an integer >= 0, got {point_force_slots!r}")
+        point_force_slots = integer("point_force_slots", point_force_slots, 0)
+        if settings is not None and not isinstance(settings, SolverSettings):
+            raise ValueError(f"settings must be a ctr_casadi.SolverSettings or None, got {type(settings).__name__}")
         self.robot = robot
         self.n_tubes = robot.n_tubes
         self.point_force_slots = int(point_force_slots)
@@ -142,11 +141,22 @@ class ShapeModel:
             )
         return self._shooting_jacobian_function
 
+    def stability(self, solution: Solution, robot: Robot | None = None) -> tuple[float, int]:
+        """(smallest singular value, sign of the determinant) of the shooting Jacobian
+        d residual / d z at a solution. The margin goes to 0 and the sign flips at a snap.
+        A model without unknowns (PCC) has margin inf and sign +1."""
+        if not isinstance(solution, Solution):
+            raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
+        q, w, p = self.encode(solution.actuation, solution.loads, robot)
+        jac = np.asarray(self.shooting_jacobian_function(solution.unknowns, q, w, p), dtype=float)
+        if jac.size == 0:
+            return float("inf"), 1
+        sign, _ = np.linalg.slogdet(jac)
+        return float(np.linalg.svd(jac, compute_uv=False)[-1]), int(sign)
+
     def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:
         """Smallest singular value of the shooting Jacobian at a solution (-> 0 near a snap)."""
-        q, w, p = self.encode(solution.actuation, solution.loads, robot)
-        jac = np.asarray(self.shooting_jacobian_function(solution.unknowns, q, w, p))
-        return float(np.linalg.svd(jac, compute_uv=False)[-1])
+        return self.stability(solution, robot)[0]
 
     @property
     def solver(self) -> NewtonSolver:
@@ -169,6 +179,12 @@ class ShapeModel:
         loads.validate_for(robot, actuation)
         return actuation.q, loads.encode(self.n_tubes, self.point_force_slots), robot.design_vector()
 
+    def unloaded_load_vector(self, loads: Loads | None) -> np.ndarray:
+        """The load vector with every force and moment zeroed but the point-force locations kept
+        (the start of load continuation: the segment layout stays the same)."""
+        points = [] if loads is None else [(s, (0.0, 0.0, 0.0)) for s, _ in loads.point_forces]
+        return Loads(point_forces=points).encode(self.n_tubes, self.point_force_slots)
+
     def load_number(self, actuation: Actuation, loads: Loads | None, robot: Robot | None = None) -> float:
         """How hard the loads bend the robot: sum of |F| l_1^2, |M| l_1 and the distributed load
         times l_1^3, over the innermost tube's bending stiffness EI_1 (0 for no load)."""
@@ -178,7 +194,8 @@ class ShapeModel:
         length = float(actuation.tip_arc_lengths(robot)[0])
         ei = robot.tubes[0].bending_stiffness
         forces = [np.linalg.norm(f) for f in loads.tip_forces.values()]
-        forces += [np.linalg.norm(f) for _, f in loads.point_forces]
+        # A point force at s = 0 acts on the base plate and does not bend the robot.
+        forces += [np.linalg.norm(f) for s, f in loads.point_forces if s > 0]
         total = sum(forces) * length**2
         if loads.tip_moment is not None:
             total += np.linalg.norm(loads.tip_moment) * length
@@ -193,7 +210,10 @@ class ShapeModel:
         return np.zeros(self.n_unknowns)
 
     def _check_guess(self, guess) -> np.ndarray:
-        guess = np.asarray(guess, dtype=float).ravel()
+        try:
+            guess = np.asarray(guess, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(f"guess must be a vector of {self.n_unknowns} numbers, got {guess!r}") from None
         if guess.size != self.n_unknowns:
             raise ValueError(f"guess must have length {self.n_unknowns} (model unknowns), got {guess.size}")
         if not np.all(np.isfinite(guess)):
@@ -213,9 +233,13 @@ class ShapeModel:
         """Solve the shape for one actuation and load (``robot`` overrides the design)."""
         q, w, p = self.encode(actuation, loads, robot)
         z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
-        follow_load = guess is None and self.load_number(actuation, loads, robot) > self.settings.cold_start_load_number
+        follow_load = (self.settings.continuation and guess is None
+                       and self.load_number(actuation, loads, robot) > self.settings.cold_start_load_number)
         start = time.perf_counter()
-        result = self.solver.solve(q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load)
+        result = self.solver.solve(
+            q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
+            unloaded_w=self.unloaded_load_vector(loads), cold_guess=self.default_guess(q, w, p),
+        )
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
             result.unknowns, q, w, p, converged=result.converged, residual_norm=result.residual_norm,

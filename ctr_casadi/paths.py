@@ -277,16 +277,6 @@ def path_lengths(actuations: Sequence[Actuation], rotation_length: float) -> np.
     return np.concatenate([[0.0], np.cumsum(ds)])
 
 
-def _jacobian_info(model, solution: Solution) -> tuple[float, int]:
-    q, w, p = model.encode(solution.actuation, solution.loads)
-    jac = np.asarray(model.shooting_jacobian_function(solution.unknowns, q, w, p), dtype=float)
-    if jac.size == 0:
-        return float("inf"), 1
-    margin = float(np.linalg.svd(jac, compute_uv=False)[-1])
-    sign, _ = np.linalg.slogdet(jac)
-    return margin, int(sign)
-
-
 def follow_path(
     model,
     actuations: Sequence[Actuation],
@@ -326,7 +316,7 @@ def follow_path(
     for k, (actuation, load) in enumerate(zip(actuations, step_loads)):
         use_warm = warm is not None and (settings.warm_start or k == 0)
         solution = model.solve(actuation, load, guess=warm if use_warm else None)
-        margin, sign = _jacobian_info(model, solution) if settings.stability and solution.converged else (float("nan"), 0)
+        margin, sign = model.stability(solution) if settings.stability and solution.converged else (float("nan"), 0)
         step = PathStep(index=k, path_s=float(s[k]), solution=solution, stability_margin=margin,
                         jacobian_det_sign=sign, warm_started=bool(use_warm))
         if previous is not None and solution.converged:
@@ -338,9 +328,11 @@ def follow_path(
             if sign and previous.jacobian_det_sign and sign != previous.jacobian_det_sign:
                 reasons.append("det-sign-flip")
             recent = [r for r in rates[-settings.jump_window :] if np.isfinite(r)]
-            reference = float(np.median(recent)) if recent else 0.0
-            if jump > settings.jump_threshold and rate > settings.jump_factor * reference:
-                reasons.append("unknowns-jump")
+            # A jump is judged against the recent rate of change, so it needs a few reference
+            # steps first (without them every first step's motion would look like a jump).
+            if len(recent) >= min(3, settings.jump_window):
+                if jump > settings.jump_threshold and rate > settings.jump_factor * float(np.median(recent)):
+                    reasons.append("unknowns-jump")
             step.snap_reasons = tuple(reasons)
             rates.append(rate)
         result.steps.append(step)
@@ -417,7 +409,7 @@ def add_path_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_path(args) -> int:
     """Run the ``path`` subcommand; returns the exit code (0 only if every step converged)."""
-    from .cli import _loads_from, make_model
+    from .cli import PLOT_SUFFIXES, _loads_from, check_output_path, make_model
     from .rerun_logging import RerunLogger, sink_from_args, wait_for_viewer
 
     try:
@@ -426,8 +418,9 @@ def run_path(args) -> int:
         for actuation in actuations:
             loads.validate_for(robot, actuation)
         sink = sink_from_args(args)
-        if args.plot and not str(args.plot).lower().endswith((".png", ".pdf", ".svg")):
-            raise ValueError(f"--plot must end in .png, .pdf or .svg, got {args.plot!r}")
+        check_output_path("--plot", args.plot, PLOT_SUFFIXES)
+        check_output_path("--csv", args.csv, (".csv",))
+        check_output_path("--rerun", getattr(args, "rerun", None), (".rrd",))
         model = make_model(args, robot)
     except (ValueError, ImportError) as error:
         print(f"ctr-casadi: error: {error}", file=sys.stderr)

@@ -133,7 +133,7 @@ class PCSModel(ShapeModel):
         settings=None,
     ):
         check_nodes_per_segment("pieces_per_section", pieces_per_section)
-        if order not in (1, 2):
+        if isinstance(order, bool) or order not in (1, 2):
             raise ValueError(f"order must be 1 (the paper's scheme) or 2 (midpoint strain), got {order!r}")
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")

@@ -8,7 +8,7 @@ violation is a ``ValueError`` that names the field and the rule it breaks.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -40,8 +40,22 @@ def _finite(name: str, value: float) -> float:
     return value
 
 
+def integer(name: str, value, minimum: int, maximum: int | None = None) -> int:
+    """``value`` as an int in [minimum, maximum], else a ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or int(value) != value:
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    value = int(value)
+    if value < minimum or (maximum is not None and value > maximum):
+        bound = f"in [{minimum}, {maximum}]" if maximum is not None else f">= {minimum}"
+        raise ValueError(f"{name} must be an integer {bound}, got {value!r}")
+    return value
+
+
 def _vector(name: str, values, length: int | None = None) -> tuple[float, ...]:
     try:
+        if isinstance(values, (str, bytes)):
+            raise TypeError
         items = list(values)
     except TypeError:
         raise ValueError(f"{name} must be a sequence of numbers, got {values!r}") from None
@@ -132,7 +146,12 @@ class Robot:
     """The tubes, innermost first (index 0 is the paper's tube 1)."""
 
     def __post_init__(self):
-        tubes = tuple(self.tubes)
+        if isinstance(self.tubes, Tube):
+            raise ValueError("tubes must be a sequence of Tube (innermost first), got a single Tube")
+        try:
+            tubes = tuple(self.tubes)
+        except TypeError:
+            raise ValueError(f"tubes must be a sequence of Tube, got {self.tubes!r}") from None
         if len(tubes) == 0:
             raise ValueError("tubes must contain at least one Tube")
         for k, tube in enumerate(tubes):
@@ -203,8 +222,9 @@ class Actuation:
         if len(self.beta) != n:
             raise ValueError(f"beta must have length {n} (one per tube), got {len(self.beta)}")
         b = self.beta
-        if b[-1] < 0:
-            raise ValueError(f"beta must be >= 0, got beta[{n - 1}] = {b[-1]}")
+        for k in range(n):
+            if b[k] < 0:
+                raise ValueError(f"beta must be >= 0, got beta[{k}] = {b[k]}")
         for k in range(n - 1):
             if b[k] < b[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(

@@ -28,7 +28,10 @@ class Solution:
     torsion: np.ndarray
     """(N, n) torsion tau_i(s) of each tube [1/m] (frozen past its tip)."""
     converged: bool
-    """True only if the final residual is finite and below the solver tolerance."""
+    """True only if the final residual is finite and meets the solver's stopping rule: Newton
+    (default) max-abs residual <= ``SolverSettings.tolerance``; the paper's Lyapunov loop its own
+    rule (``LyapunovSettings``: distal torsion error and corner fixed point), so a converged
+    Lyapunov solve can have a larger ``residual_norm`` than a Newton one."""
     residual_norm: float
     """Max-abs residual of the final unknowns [1/m]."""
     iterations: int
@@ -36,8 +39,8 @@ class Solution:
     unknowns: np.ndarray
     """The solver's unknown vector; pass it as ``guess`` to the next solve."""
     strategy: str = "newton"
-    """How the solve got there: "newton", "load-continuation", "rotation+load-continuation",
-    "closed-form" (no unknowns), or "failed"."""
+    """How the solve got there: "newton", "load-continuation", "rotation-continuation",
+    "rotation+load-continuation", "closed-form" (no unknowns), "lyapunov", or "failed"."""
     solve_time_s: float = 0.0
     """Wall time of the solve [s]."""
     actuation: object = None
@@ -60,15 +63,22 @@ class Solution:
         return float(np.linalg.norm(self.tip_position - other.tip_position) / self.arc_length[-1])
 
     def to_dict(self) -> dict:
-        """JSON-friendly summary."""
+        """JSON-friendly summary (non-finite numbers become None, so strict JSON can hold it)."""
+
+        def clean(value):
+            value = np.asarray(value, dtype=float)
+            if value.ndim == 0:
+                return float(value) if np.isfinite(value) else None
+            return [clean(v) for v in value]
+
         return {
             "model": self.model,
-            "tip_position": self.tip_position.tolist(),
-            "tip_rotation": self.tip_rotation.tolist(),
+            "tip_position": clean(self.tip_position),
+            "tip_rotation": clean(self.tip_rotation),
             "converged": bool(self.converged),
-            "residual_norm": float(self.residual_norm),
+            "residual_norm": clean(self.residual_norm),
             "iterations": int(self.iterations),
             "strategy": self.strategy,
             "solve_time_s": float(self.solve_time_s),
-            "unknowns": np.asarray(self.unknowns).tolist(),
+            "unknowns": clean(self.unknowns),
         }

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .robot import integer
+
 
 @dataclass(frozen=True)
 class SolverSettings:
@@ -38,14 +40,19 @@ class SolverSettings:
     """Cap on rootfinder calls in one continuation (steps are halved on failure)."""
 
     def __post_init__(self):
+        for name in ("tolerance", "cold_start_load_number"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{name} must be a number, got {value!r}")
+        for name in ("line_search", "continuation"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
             raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
         if not self.cold_start_load_number >= 0:
             raise ValueError(f"cold_start_load_number must be >= 0, got {self.cold_start_load_number}")
         for name in ("max_iter", "continuation_steps", "max_continuation_solves", "corrector_max_iter"):
-            value = getattr(self, name)
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            integer(name, getattr(self, name), 1)
 
 
 @dataclass
@@ -75,16 +82,22 @@ class NewtonSolver:
                 "max_iter": self.settings.max_iter,
                 "line_search": self.settings.line_search,
                 "error_on_fail": False,
+                # Diverging trial steps are expected during continuation; the solver judges
+                # every result itself, so CasADi's NaN warnings are noise here.
+                "show_eval_warnings": False,
             },
         )
+
+    def _residual_norm(self, z, q, w, p) -> float:
+        r = np.asarray(self.residual_function(z, q, w, p)).ravel()
+        norm = float(np.max(np.abs(r))) if r.size else 0.0
+        return norm if np.isfinite(norm) else float("inf")
 
     def _newton(self, z0, q, w, p):
         z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
         iterations = int(self.rootfinder.stats()["iter_count"])
-        r = np.asarray(self.residual_function(z, q, w, p)).ravel()
-        norm = float(np.max(np.abs(r))) if r.size else 0.0
-        ok = bool(np.all(np.isfinite(z)) and np.isfinite(norm) and norm <= self.settings.tolerance)
-        return z, ok, (norm if np.isfinite(norm) else float("inf")), iterations
+        norm = self._residual_norm(z, q, w, p) if np.all(np.isfinite(z)) else float("inf")
+        return z, norm <= self.settings.tolerance, norm, iterations
 
     def _continue(self, z, start, end, p):
         """Follow (q, w) linearly from ``start`` (solved by ``z``) to ``end``.
@@ -119,47 +132,67 @@ class NewtonSolver:
                 dt /= 2
         return z, t >= 1.0, iterations
 
-    def solve(self, q, w, p, z0, easy_q=None, follow_load: bool = False) -> SolveResult:
-        """Solve from guess ``z0``.
+    def solve(self, q, w, p, z0, easy_q=None, follow_load: bool = False, unloaded_w=None,
+              cold_guess=None) -> SolveResult:
+        """Solve ``residual(z, q, w, p) = 0`` from the guess ``z0``.
 
-        ``follow_load`` skips the direct Newton attempt and follows the load from the unloaded
-        robot straight away (used for cold starts under large loads, where Newton from the zero
-        guess can converge to an unstable equilibrium). ``easy_q`` is an actuation without relative
-        rotation, the start of rotation continuation when the unloaded robot itself is hard.
+        On failure (and with ``settings.continuation``) the solve is continued: from the robot
+        without forces (``unloaded_w``: the load vector with every force zeroed and the point-force
+        locations kept) the forces are ramped in; if that robot is itself hard (near a snap), the
+        tube rotations are first ramped in from ``easy_q`` (no relative rotation, untwisted tubes).
+        These easier problems start from ``cold_guess``, not from ``z0``: a warm guess for the loaded
+        problem is a poor one for the unloaded robot. ``follow_load`` skips the direct attempt (cold
+        starts under large loads, where Newton from the zero guess can converge to an unstable,
+        looped equilibrium).
+
+        A failed solve returns, of the unknowns it tried, those with the smallest finite residual
+        of the real problem (never a diverged, non-finite iterate), with ``converged=False``.
         """
         q, w, p, z0 = (np.asarray(v, dtype=float).ravel() for v in (q, w, p, z0))
+        cold = z0 if cold_guess is None else np.asarray(cold_guess, dtype=float).ravel()
+        start_w = np.zeros_like(w) if unloaded_w is None else np.asarray(unloaded_w, dtype=float).ravel()
+        loaded = not np.array_equal(start_w, w)
         iterations = 0
-        z, norm = z0, float("inf")
+        candidates = [z0]
         if not follow_load:
             z, ok, norm, iterations = self._newton(z0, q, w, p)
-            if ok or not self.settings.continuation:
-                return SolveResult(z, ok, norm, iterations, "newton" if ok else "failed")
-        zero = np.zeros_like(w)
-        # 1) continue in the load, from the unloaded robot in the same actuation.
-        z_free, ok_free, _, its = self._newton(z0, q, zero, p)
-        iterations += its
-        strategy = "load-continuation"
-        if not ok_free and easy_q is not None:
-            # 2) the unloaded robot itself is hard (near a snap): rotate the tubes in from
-            # an actuation without relative rotation, where the tubes are untwisted.
-            strategy = "rotation+load-continuation"
-            z_easy, ok_easy, _, its = self._newton(z0, easy_q, zero, p)
+            if ok:
+                return SolveResult(z, True, norm, iterations, "newton")
+            candidates.append(z)
+            if not self.settings.continuation:
+                return self._failed(candidates, q, w, p, iterations)
+        steps = []
+        if loaded:
+            z_free, ok_free, norm_free, its = self._newton(cold, q, start_w, p)
+            iterations += its
+        else:
+            # The unloaded problem is the problem itself, and direct Newton just failed on it.
+            z_free, ok_free, norm_free = cold, False, float("inf")
+        if not ok_free and easy_q is not None and not np.array_equal(easy_q, q):
+            steps.append("rotation")
+            z_easy, ok_easy, _, its = self._newton(cold, easy_q, start_w, p)
             iterations += its
             if ok_easy:
-                z_free, ok_free, its = self._continue(z_easy, (easy_q, zero), (q, zero), p)
+                z_free, ok_free, its = self._continue(z_easy, (easy_q, start_w), (q, start_w), p)
                 iterations += its
+                if ok_free:
+                    z_free, ok_free, norm_free, its = self._newton(z_free, q, start_w, p)
+                    iterations += its
+        if ok_free and not loaded:
+            return SolveResult(z_free, True, norm_free, iterations, "+".join(steps) + "-continuation")
         if ok_free:
-            if not np.any(w):
-                return SolveResult(z_free, True, self._newton(z_free, q, w, p)[2], iterations, strategy)
-            z_cont, ok_cont, its = self._continue(z_free, (q, zero), (q, w), p)
+            steps.append("load")
+            z_cont, ok_cont, its = self._continue(z_free, (q, start_w), (q, w), p)
             iterations += its
-            if ok_cont:
-                z_final, ok, norm_final, its = self._newton(z_cont, q, w, p)
-                iterations += its
-                if ok:
-                    return SolveResult(z_final, True, norm_final, iterations, strategy)
-        if follow_load:
-            z, _, norm, its = self._newton(z0, q, w, p)
+            z_final, ok, norm_final, its = self._newton(z_cont, q, w, p)
             iterations += its
-        # Report the failure honestly, with the residual of the plain Newton attempt.
-        return SolveResult(z, False, norm, iterations, "failed")
+            if ok_cont and ok:
+                return SolveResult(z_final, True, norm_final, iterations, "+".join(steps) + "-continuation")
+            candidates += [z_cont, z_final]
+        return self._failed(candidates, q, w, p, iterations)
+
+    def _failed(self, candidates, q, w, p, iterations) -> SolveResult:
+        """The tried unknowns with the smallest finite residual of the real problem."""
+        scored = [(self._residual_norm(z, q, w, p), k) for k, z in enumerate(candidates) if np.all(np.isfinite(z))]
+        norm, best = min(scored)
+        return SolveResult(np.array(candidates[best]), False, norm, iterations, "failed")

@@ -211,7 +211,7 @@ def test_bad_guess_and_inputs(model):
     with pytest.raises(ValueError, match="guess must be finite"):
         model.solve(cc.presets.demo_actuation(), guess=[0.0, float("nan"), 0, 0, 0])
     for steps in (0, 2.5, 10**8, True):
-        with pytest.raises(ValueError, match="steps_per_segment must be an integer in"):
+        with pytest.raises(ValueError, match="steps_per_segment must be an integer"):
             cc.CosseratModel(cc.presets.table2(), steps_per_segment=steps)
     with pytest.raises(ValueError, match="point_forces has 3 entries"):
         model.solve(cc.presets.demo_actuation(), cc.Loads(point_forces=[(0.01, (0, 0, 0))] * 3))

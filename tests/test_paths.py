@@ -226,3 +226,14 @@ def test_cold_start_onto_the_unstable_branch_flips_the_determinant():
     assert at_pi_cold.jacobian_det_sign == -at_pi_warm.jacobian_det_sign
     assert "det-sign-flip" in at_pi_cold.snap_reasons
     assert warm.snaps == []
+
+
+def test_no_snap_is_flagged_before_there_is_a_reference_rate():
+    """A short smooth sweep: the first steps have no rate history to compare a jump with."""
+    robot = cc.presets.table5()
+    model = cc.CosseratModel(robot, steps_per_segment=10)
+    actuations = [cc.Actuation((0.0, a), (0.195, 0.115)) for a in np.linspace(0.0, 2.4, 4)]
+    result = cc.follow_path(model, actuations, cc.Loads(tip_forces={0: (0.05, 0.0, 0.0)}))
+    assert all(step.solution.converged for step in result.steps)
+    assert all(step.jacobian_det_sign == result.steps[0].jacobian_det_sign for step in result.steps)
+    assert not any(step.snap for step in result.steps)

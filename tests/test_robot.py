@@ -126,3 +126,22 @@ def test_load_vector_layout():
     np.testing.assert_array_equal(w[20:], [10, 11, 12, 13, 14, 15])
     with pytest.raises(ValueError, match="point_force_slots"):
         loads.encode(3, 0)
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: cc.Loads(tip_forces=[1, 2, 3]), "tip_forces must be a mapping"),
+        (lambda: cc.Loads(point_forces=5), "point_forces must be a sequence"),
+        (lambda: cc.Robot(5), "tubes must be a sequence of Tube"),
+        (lambda: cc.Robot(None), "tubes must be a sequence of Tube"),
+        (lambda: cc.Actuation("abc", (0.1,)), "alpha must be a sequence of numbers"),
+        (lambda: cc.Actuation((0, 0, 0), (-5e-13, -4e-13, 0)).validate_for(cc.presets.table2()),
+         r"beta must be >= 0, got beta\[0\]"),
+        (lambda: cc.CosseratModel(cc.presets.table2(), point_force_slots=None), "point_force_slots must be an integer"),
+        (lambda: cc.CosseratModel(cc.presets.table2(), settings="fast"), "settings must be a ctr_casadi.SolverSettings"),
+    ],
+)
+def test_wrong_types_are_value_errors(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()

@@ -1,0 +1,83 @@
+"""Newton with continuation: honest failures, the fallback paths and the settings."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ctr_casadi as cc
+from ctr_casadi.cli import main
+
+
+@pytest.fixture(scope="module")
+def model():
+    return cc.CosseratModel(cc.presets.table2(), steps_per_segment=20)
+
+
+def test_a_poor_warm_guess_falls_back_to_a_cold_continuation(model):
+    actuation = cc.presets.demo_actuation()
+    other = model.solve(actuation, cc.Loads(tip_forces={0: (0.0, 1.0, 0.0)}))
+    assert other.converged
+    loads = cc.Loads(tip_forces={0: (1.0, 0.0, 0.0)})
+    warm = model.solve(actuation, loads, guess=other.unknowns)
+    cold = model.solve(actuation, loads)
+    assert warm.converged and cold.converged
+    assert warm.strategy == "load-continuation"
+    np.testing.assert_allclose(warm.tip_position, cold.tip_position, atol=1e-10)
+
+
+def test_continuation_off_means_direct_newton_only():
+    model = cc.CosseratModel(cc.presets.table2(), steps_per_segment=10,
+                             settings=cc.SolverSettings(continuation=False, max_iter=3))
+    sol = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads())
+    assert sol.strategy in ("newton", "failed")
+    assert sol.iterations <= 3
+
+
+def test_load_continuation_keeps_point_force_locations(model):
+    """A point force at the robot tip and the same force as a tip force are one problem: the
+    continuation must ramp the force, not slide its location in from s = 0."""
+    actuation = cc.presets.demo_actuation()
+    tip = model.solve(actuation, cc.Loads(tip_forces={0: (0.6, 0.0, 0.0)}))
+    point = model.solve(actuation, cc.Loads(point_forces=[(0.145, (0.6, 0.0, 0.0))]))
+    assert tip.converged and point.converged
+    np.testing.assert_allclose(point.tip_position, tip.tip_position, atol=1e-12)
+    assert point.iterations == tip.iterations
+
+
+def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys):
+    sol = model.solve(cc.presets.demo_actuation(), cc.Loads(tip_forces={0: (5.0, 0.0, 0.0)}))
+    assert not sol.converged and sol.strategy == "failed"
+    assert np.isfinite(sol.residual_norm) and sol.residual_norm > model.settings.tolerance
+    assert np.all(np.isfinite(sol.backbone)) and np.all(np.isfinite(sol.unknowns))
+    argv = ["solve", "--alpha", "0", "1.5708", "3.1416", "--beta", "0.12", "0.07", "0.06",
+            "--tip-force", "0", "5", "0", "0", "--json", "--steps", "10"]
+    assert main(argv) == 1
+    out = json.loads(capsys.readouterr().out)  # strict: no NaN/Infinity tokens
+    assert out["converged"] is False
+
+
+def test_load_number():
+    model = cc.CosseratModel(cc.presets.table2(), steps_per_segment=5)
+    actuation = cc.presets.demo_actuation()
+    assert model.load_number(actuation, None) == 0.0
+    # A force at s = 0 acts on the base plate: it bends nothing.
+    assert model.load_number(actuation, cc.Loads(point_forces=[(0.0, (1.0, 0, 0))])) == 0.0
+    ei = cc.presets.table2().tubes[0].bending_stiffness
+    assert model.load_number(actuation, cc.Loads(tip_forces={0: (0.3, 0.4, 0)})) == pytest.approx(0.5 * 0.145**2 / ei)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(tolerance="x"), "tolerance must be a number"),
+        (dict(tolerance=0.0), "tolerance must be a positive"),
+        (dict(max_iter=None), "max_iter must be an integer"),
+        (dict(max_iter=0), "max_iter must be an integer >= 1"),
+        (dict(line_search="no"), "line_search must be True or False"),
+        (dict(cold_start_load_number=-1.0), "cold_start_load_number must be >= 0"),
+    ],
+)
+def test_invalid_settings(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        cc.SolverSettings(**kwargs)
