@@ -38,9 +38,11 @@ class SolverSettings:
     tried by direct Newton, which can converge there to an unstable (looped) equilibrium."""
     max_continuation_solves: int = 64
     """Cap on rootfinder calls in one continuation (steps are halved on failure)."""
+    min_continuation_step: float = 1e-3
+    """Smallest continuation step (fraction of the path); a path that needs less has a fold."""
 
     def __post_init__(self):
-        for name in ("tolerance", "cold_start_load_number"):
+        for name in ("tolerance", "cold_start_load_number", "min_continuation_step"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
                 raise ValueError(f"{name} must be a number, got {value!r}")
@@ -49,6 +51,8 @@ class SolverSettings:
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
         if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
             raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
+        if not 0 < self.min_continuation_step <= 1:
+            raise ValueError(f"min_continuation_step must be in (0, 1], got {self.min_continuation_step}")
         if not self.cold_start_load_number >= 0:
             raise ValueError(f"cold_start_load_number must be >= 0, got {self.cold_start_load_number}")
         for name in ("max_iter", "continuation_steps", "max_continuation_solves", "corrector_max_iter"):
@@ -72,6 +76,7 @@ class NewtonSolver:
     def __init__(self, residual_function: ca.Function, settings: SolverSettings | None = None):
         self.settings = settings or SolverSettings()
         self.residual_function = residual_function
+        self._jacobian_function = None
         self.rootfinder = ca.rootfinder(
             "newton_" + residual_function.name(),
             "newton",
@@ -99,33 +104,43 @@ class NewtonSolver:
         norm = self._residual_norm(z, q, w, p) if np.all(np.isfinite(z)) else float("inf")
         return z, norm <= self.settings.tolerance, norm, iterations
 
+    def _det_sign(self, z, q, w, p) -> int:
+        """Sign of det(d residual / d z): constant along a branch, flips at a fold or snap."""
+        if self._jacobian_function is None:
+            f = self.residual_function
+            args = [ca.MX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(f.n_in())]
+            self._jacobian_function = ca.Function(
+                f.name() + "_jacobian", args, [ca.jacobian(f(*args), args[0])])
+        jac = np.asarray(self._jacobian_function(z, q, w, p), dtype=float)
+        if jac.size == 0 or not np.all(np.isfinite(jac)):
+            return 1 if jac.size == 0 else 0
+        return int(np.linalg.slogdet(jac)[0])
+
     def _continue(self, z, start, end, p):
         """Follow (q, w) linearly from ``start`` (solved by ``z``) to ``end``.
 
-        A step is accepted only if its Newton corrector converges within
-        ``corrector_max_iter`` iterations and, once a secant predictor exists, lands close to the
-        prediction (corrector distance <= half the step): a corrector that wanders further has
-        probably jumped to another equilibrium branch. Rejected steps are halved.
+        Secant predictor, Newton corrector. A step is accepted only if the corrector converges
+        within ``corrector_max_iter`` iterations and the sign of det(d residual / d z) is the one
+        at the start: a sign change means the corrector crossed a fold or jumped to another
+        equilibrium branch. Rejected steps are halved; below ``min_continuation_step`` the path
+        cannot be followed (a fold of the load path: the robot snaps) and the continuation fails.
         """
         (q0, w0), (q1, w1) = start, end
         t, dt = 0.0, 1.0 / self.settings.continuation_steps
         t_prev, z_prev = None, None
         iterations, calls = 0, 0
+        sign = self._det_sign(z, q0, w0, p)
         while t < 1.0 and calls < self.settings.max_continuation_solves:
+            if dt < self.settings.min_continuation_step:
+                break
             t_next = min(1.0, t + dt)
-            if z_prev is None:
-                z_pred = z
-            else:
-                z_pred = z + (z - z_prev) * (t_next - t) / (t - t_prev)
+            z_pred = z if z_prev is None else z + (z - z_prev) * (t_next - t) / (t - t_prev)
             q = q0 + t_next * (q1 - q0)
             w = w0 + t_next * (w1 - w0)
             z_try, ok, _, its = self._newton(z_pred, q, w, p)
             iterations += its
             calls += 1
-            step = np.max(np.abs(z_try - z)) if ok else np.inf
-            wander = np.max(np.abs(z_try - z_pred)) if ok else np.inf
-            close = z_prev is None or wander <= 0.5 * step + 1e-9
-            if ok and its <= self.settings.corrector_max_iter and close:
+            if ok and its <= self.settings.corrector_max_iter and self._det_sign(z_try, q, w, p) == sign:
                 t_prev, z_prev, z, t = t, z, z_try, t_next
                 dt = min(1.5 * dt, 1.0 - t) if t < 1.0 else dt
             else:

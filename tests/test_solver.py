@@ -81,3 +81,16 @@ def test_load_number():
 def test_invalid_settings(kwargs, message):
     with pytest.raises(ValueError, match=message):
         cc.SolverSettings(**kwargs)
+
+
+def test_load_continuation_through_a_fast_stretch_of_the_path():
+    """Table 5 robot at 140 deg relative rotation under a 5 g tip weight: the torsions change fast
+    partway through the load ramp (a near-fold). A secant-distance acceptance test once stalled
+    there; the continuation must get through and stay on the branch of the unloaded robot."""
+    model = cc.CosseratModel(cc.presets.table5(), steps_per_segment=20)
+    actuation = cc.Actuation((2.443460952792061, 0.0), (0.165, 0.105))
+    unloaded = model.solve(actuation)
+    loaded = model.solve(actuation, cc.Loads(tip_forces={0: (0.0, -0.005 * 9.81, 0.0)}))
+    assert unloaded.converged and loaded.converged
+    assert loaded.strategy == "load-continuation"
+    assert model.stability(loaded)[1] == model.stability(unloaded)[1]
