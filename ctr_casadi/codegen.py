@@ -489,30 +489,10 @@ class GeneratedModel:
         named = dict(zip(f.name_out(), out))
         converged = bool(float(named["converged"]) > 0.5)
         strategy = "fast-newton+load-continuation" if float(named["load_continuation"]) > 0.5 else "fast-newton"
-        states = np.asarray(named["states"])
-        unpacked = self.model._unpack_states(states)
-        n_points = states.shape[1]
-        extras = {k: np.asarray(named[k]) for k in f.name_out()
-                  if k not in ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
-                              "load_continuation")}
-        return Solution(
-            model=self.model.name,
-            tip_position=np.asarray(named["tip_position"]).ravel(),
-            tip_rotation=np.asarray(named["tip_rotation"]),
-            backbone=np.asarray(named["backbone"]).T,
-            arc_length=np.asarray(unpacked["arc_length"]).ravel(),
-            frames=np.asarray(unpacked["frames"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
-            twist_angle=np.asarray(unpacked["twist_angle"]).T,
-            torsion=np.asarray(unpacked["torsion"]).T,
-            converged=converged,
-            residual_norm=float(named["residual_norm"]),
-            iterations=-1,
-            unknowns=np.asarray(named["z"]).ravel(),
-            strategy=strategy if converged else "failed",
-            solve_time_s=elapsed,
-            actuation=actuation,
-            loads=loads,
-            extras=extras,
+        return self.model.solution_from_outputs(
+            named, named["z"], skip=("z", "backbone", "residual_norm", "converged", "load_continuation"),
+            converged=converged, residual_norm=float(named["residual_norm"]), iterations=-1,
+            strategy=strategy if converged else "failed", solve_time_s=elapsed, actuation=actuation, loads=loads,
         )
 
     def tip_jacobians(self, solution: Solution, robot: Robot | None = None):

@@ -250,21 +250,27 @@ class ShapeModel:
     def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
         """Evaluate the graph at unknowns ``z`` and package the result."""
         out = self.graph.call({"z": z, "q": q, "w": w, "p": p})
-        states = np.asarray(out["states"])
-        unpacked = self._unpack_states(states)
-        n_points = states.shape[1]
-        extras = {
-            key: np.asarray(out[key])
-            for key in self.graph.name_out()
-            if key not in ("residual", "tip_position", "tip_rotation", "states")
-        }
         if "residual_norm" not in info:
             r = np.asarray(out["residual"]).ravel()
             info["residual_norm"] = float(np.max(np.abs(r))) if r.size else 0.0
+        return self.solution_from_outputs(out, z, **info)
+
+    def solution_from_outputs(self, outputs: dict, z, skip=(), **info) -> Solution:
+        """Package named graph outputs (``tip_position``, ``tip_rotation``, ``states`` and any
+        extras, from the graph itself or from generated code of it) as a ``Solution``; outputs
+        named in ``skip`` are not kept as extras."""
+        states = np.asarray(outputs["states"])
+        unpacked = self._unpack_states(states)
+        n_points = states.shape[1]
+        extras = {
+            key: np.asarray(value)
+            for key, value in outputs.items()
+            if key not in ("residual", "tip_position", "tip_rotation", "states") and key not in skip
+        }
         return Solution(
             model=self.name,
-            tip_position=np.asarray(out["tip_position"]).ravel(),
-            tip_rotation=np.asarray(out["tip_rotation"]),
+            tip_position=np.asarray(outputs["tip_position"]).ravel(),
+            tip_rotation=np.asarray(outputs["tip_rotation"]),
             backbone=np.asarray(unpacked["backbone"]).T,
             arc_length=np.asarray(unpacked["arc_length"]).ravel(),
             frames=np.asarray(unpacked["frames"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),

@@ -123,7 +123,10 @@ class NewtonSolver:
         within ``corrector_max_iter`` iterations and the sign of det(d residual / d z) is the one
         at the start: a sign change means the corrector crossed a fold or jumped to another
         equilibrium branch. Rejected steps are halved; below ``min_continuation_step`` the path
-        cannot be followed (a fold of the load path: the robot snaps) and the continuation fails.
+        cannot be followed and the continuation fails: a fold of the load path (the robot snaps), or
+        a fork at a symmetric actuation (e.g. alpha = (pi/2, -pi/2) under a load in the symmetry
+        plane), where the branch followed turns unstable and the stable shapes are its two mirror
+        images — which one the robot takes is not decided by the model, so no side is picked.
         """
         (q0, w0), (q1, w1) = start, end
         t, dt = 0.0, 1.0 / self.settings.continuation_steps
