@@ -11,7 +11,9 @@ model's ONE graph (``ShapeModel.graph``) and builds from it
   residual is <= the tolerance and the unknowns and residual are finite).
   If that first solve fails (typically a cold start under load), a short-circuiting fallback
   solves again from the guess with the forces ramped in over ``load_continuation_stages``
-  fast_newton solves (unloaded first); the ``load_continuation`` output says it was used. On the
+  fast_newton solves (unloaded first); the ``load_continuation`` output says it was used. Its
+  result counts as converged only if every stage converged and the sign of det(d residual / d z)
+  at the final root equals the one at the unloaded root (no jump to another branch). On the
   Table 2 robot under the Table 3 loads, 8 stages reach the Python solve's root from the zero
   guess where 4 sometimes do not.
 * ``<name>_solve_tip``: the same solve without the state matrix (what batches and controllers need).
@@ -228,12 +230,36 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
             keep_forces[slots_start : slots_start + 4 * model.point_force_slots : 4] = 0.0  # slot positions s
             zz, qq, ww, pp = (ca.MX.sym(v.name(), v.sparsity()) for v in (z0, q, w, p_sym))
             placeholders = [ca.MX.sym(f"first_{k}", v.sparsity()) for k, v in enumerate(first)]
+            # A fixed ramp has no step control, so it can jump to another equilibrium branch. As in
+            # the Python continuation (solver.py, `_continue`), the result counts only if every
+            # stage converged and the sign of det(d residual / d z) at the final root is the one at
+            # the unloaded stage-0 root (the sign flips at a fold or on a jump between branches).
+            jacobian_and_residual = rootfinder.get_function("jac_g_x")
+            residual_nd = graph_wrapper(model, settings.derivative_directions, residual_only=True)
+            n_z = model.n_unknowns
+            J_sx = ca.SX.sym("J", n_z, n_z)
+            det_sign = ca.Function(model.name + "_det_sign", [J_sx], [ca.sign(ca.det(J_sx))], {"cse": True})
             z = zz
+            stages_ok = ca.MX(1)
             for k in range(0, stages + 1):  # k = 0: the unloaded robot first
                 scale = ca.DM(keep_forces * (k / stages) + (1.0 - keep_forces))
                 z = rootfinder(z, qq, ww * scale, pp)
+                if k == 0:
+                    jacobian_0, residual_k = jacobian_and_residual(z, qq, ww * scale, pp)
+                    sign_0 = det_sign(ca.densify(jacobian_0))
+                elif k < stages:
+                    residual_k = residual_nd(z, qq, ww * scale, pp)
+                else:
+                    break  # the final stage is judged by outputs_at below
+                finite = _finite_flag(z, residual_k)
+                largest = ca.mmax(ca.fabs(residual_k)) if residual_k.numel() else ca.MX(0)
+                stages_ok = ca.logic_and(stages_ok, ca.logic_and(finite, largest <= settings.tolerance))
+            sign_final = det_sign(ca.densify(jacobian_and_residual(z, qq, ww, pp)[0]))
+            final = outputs_at(z, qq, ww, pp)
+            same_branch = ca.logic_and(stages_ok, ca.logic_and(sign_0 * sign_final > 0, final[-1]))
+            final[-1] = same_branch
             fallback = ca.Function(
-                model.name + "_load_continuation", [zz, qq, ww, pp, *placeholders], outputs_at(z, qq, ww, pp) + [ca.MX(1)]
+                model.name + "_load_continuation", [zz, qq, ww, pp, *placeholders], final + [ca.MX(1)]
             )
             keep = ca.Function(model.name + "_keep", [zz, qq, ww, pp, *placeholders], placeholders + [ca.MX(0)])
             switch = ca.Function.conditional(model.name + "_fallback", [fallback], keep)

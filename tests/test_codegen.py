@@ -275,3 +275,68 @@ def test_warm_step_reports_failure(model):
     assert not scalar(named["residual_norm"]) <= 1e-9
     with pytest.raises(ValueError, match="warm_chord_iterations"):
         CodegenSettings(warm_chord_iterations=-1)
+
+
+def det_sign(model, z, q, w, p) -> float:
+    return float(np.sign(np.linalg.det(np.asarray(model.shooting_jacobian_function(z, q, w, p)))))
+
+
+def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
+    # One of the Table 4 study's random configurations: a 1-stage ramp (unloaded, then the full
+    # Table 3 forces in one fast_newton solve) reaches a root (residual <= tol) on ANOTHER
+    # equilibrium than the Python continuation (tip ~56 mm away, det sign of the shooting Jacobian
+    # flipped). The branch check must not call that converged; with 8 stages the ramp follows the
+    # branch and agrees with Python.
+    actuation = cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
+                             beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))
+    loads = cc.presets.table3_loads()
+    python = model.solve(actuation, loads)
+    assert python.converged
+    q, w, p = model.encode(actuation, loads)
+    z0 = model.default_guess(q, w, p)
+    jump = solve_functions(model, CodegenSettings(load_continuation_stages=1))["solve"]
+    named = dict(zip(jump.name_out(), jump.call([q, w, p, z0])))
+    assert float(named["load_continuation"]) == 1.0
+    tip_gap = np.linalg.norm(np.asarray(named["tip_position"]).ravel() - python.tip_position)
+    if float(named["residual_norm"]) <= 1e-9 and tip_gap > 1e-6:  # the jump this test is about
+        assert det_sign(model, named["z"], q, w, p) != det_sign(model, python.unknowns, q, w, p)
+    assert float(named["converged"]) == 0.0 or tip_gap <= 1e-9
+    ramp = solve_functions(model, CodegenSettings())["solve"]
+    named = dict(zip(ramp.name_out(), ramp.call([q, w, p, z0])))
+    assert float(named["converged"]) == 1.0
+    np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("stages", [1, 8])
+def test_fallback_flag_is_residual_and_branch_test(model, stages):
+    # Where the fallback ran: converged == (every ramp stage converged, the final residual is
+    # <= tol, and sign det(d residual / d z) at the final root equals the one at the unloaded
+    # stage-0 root). The stages are recomputed with the same fast_newton Function (same iterates).
+    settings = CodegenSettings(load_continuation_stages=stages)
+    solve = solve_functions(model, settings)["solve"]
+    rootfinder = cc.codegen._rootfinder(model, settings)
+    loads = cc.presets.table3_loads()
+    keep = np.ones(model.load_size)
+    start = 3 * model.n_tubes + 3
+    keep[start : start + 4 * model.point_force_slots : 4] = 0.0
+    actuations = ACTUATIONS + [cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
+                                            beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
+    fallbacks = 0
+    for actuation in actuations:
+        q, w, p = model.encode(actuation, loads)
+        named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p)])))
+        if float(named["load_continuation"]) != 1.0:
+            continue
+        fallbacks += 1
+        z, stages_ok = model.default_guess(q, w, p), True
+        for k in range(stages + 1):
+            w_k = w * (keep * k / stages + 1.0 - keep)
+            z = np.asarray(rootfinder(z, q, w_k, p)).ravel()
+            residual = np.asarray(model.residual_function(z, q, w_k, p)).ravel()
+            stages_ok &= bool(np.all(np.isfinite(z)) and np.abs(residual).max() <= settings.tolerance)
+            if k == 0:
+                sign_0 = det_sign(model, z, q, w_k, p)
+        np.testing.assert_array_equal(np.asarray(named["z"]).ravel(), z)
+        expected = stages_ok and sign_0 == det_sign(model, z, q, w, p) != 0
+        assert float(named["converged"]) == float(expected)
+    assert fallbacks >= 2
