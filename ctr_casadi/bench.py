@@ -348,7 +348,8 @@ def markdown_table(rows: list[dict], settings: BenchSettings) -> str:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description="Benchmark the CTR solves (Python, casadi.external, C).")
-    parser.add_argument("--output", type=Path, default=Path("docs") / "benchmark.md", help="Markdown file to write")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="Markdown file to write (default docs/benchmark.md; none for --quick)")
     parser.add_argument("--steps", type=int, default=200, help="warm path steps")
     parser.add_argument("--repeats", type=int, default=5, help="C harness repetitions of the path")
     parser.add_argument("--build-dir", type=Path, default=None, help="where generated libraries are cached")
@@ -373,9 +374,12 @@ def main(argv=None) -> None:
         rows.append(bench_model(label, build(robot), path, loads, reference_tip, settings, harness, build_dir))
     table = markdown_table(rows, settings)
     print(table)
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(table)
-    print(f"written to {args.output}")
+    # A --quick smoke run must not overwrite the committed full table.
+    output = args.output if args.output is not None else (None if args.quick else Path("docs") / "benchmark.md")
+    if output is not None:
+        output.parent.mkdir(parents=True, exist_ok=True)
+        output.write_text(table)
+        print(f"written to {output}")
 
 
 if __name__ == "__main__":
