@@ -81,7 +81,7 @@ class Loads:
                 )
 
     def scaled(self, factor: float) -> "Loads":
-        """Every load multiplied by ``factor`` (used by load continuation)."""
+        """Every force, moment and acceleration multiplied by ``factor`` (point-force locations kept)."""
         mul = lambda v: None if v is None else tuple(factor * np.asarray(v))
         return Loads(
             tip_forces={i: mul(f) for i, f in self.tip_forces.items()},
