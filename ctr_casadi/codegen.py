@@ -9,13 +9,15 @@ model's ONE graph (``ShapeModel.graph``) and builds from it
   an evaluation of the graph at the result. ``fast_newton`` does not report failure, so the
   function computes the max-abs residual at its own result and a ``converged`` flag (1.0 iff the
   residual is <= the tolerance and the unknowns and residual are finite).
-  If that first solve fails (typically a cold start under load), a short-circuiting fallback
-  solves again from the guess with the forces ramped in over ``load_continuation_stages``
-  fast_newton solves (unloaded first); the ``load_continuation`` output says it was used. Its
-  result counts as converged only if every stage converged and the sign of det(d residual / d z)
-  at the final root equals the one at the unloaded root (no jump to another branch). On the
-  Table 2 robot under the Table 3 loads, 8 stages reach the Python solve's root from the zero
-  guess where 4 sometimes do not.
+  If that first solve fails, or the guess is all zeros and the load number exceeds
+  ``cold_start_load_number`` (the Python solve's cold-start policy: direct Newton from zero can
+  land on another, unstable branch), a short-circuiting fallback solves again from the guess with
+  the forces ramped in over ``load_continuation_stages`` fast_newton solves (unloaded first); the
+  ``load_continuation`` output says it was used. Its result counts as converged only if every
+  stage converged and the sign of det(d residual / d z) at the final root equals the one at the
+  unloaded root (no jump to another branch). Cold PCS solves of 20 random Table 2 configurations
+  under the Table 3 loads: 6 / 12 / 19 of 20 converge with 8 / 16 / 32 stages, every one on the
+  Python solve's root (default 32; the Python solve, with adaptive steps, converges in 20).
 * ``<name>_solve_tip``: the same solve without the state matrix (what batches and controllers need).
 * ``<name>_jacobians(q, w, p, z) -> (jacobian_actuation 6x2n, compliance 6x6)`` at a converged
   ``z`` (implicit-function derivatives, see ``jacobians.py``).
@@ -75,9 +77,14 @@ class CodegenSettings:
     """Compiler flags; None means ``$CTR_CASADI_CFLAGS`` if set, else ``-O3 -fPIC -shared``."""
     compiler: str | None = None
     """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
-    load_continuation_stages: int = 8
+    load_continuation_stages: int = 32
     """If the first fast_newton solve fails, solve again from the guess with the forces ramped in
     over this many stages (0: no fallback). Only failed solves pay for it."""
+    cold_start_load_number: float = 1.0
+    """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
+    (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and
+    the load ramp runs instead (direct Newton from zero can converge to another, unstable branch).
+    Only with ``load_continuation_stages`` > 0; ``inf`` disables it."""
     chord_iterations: int = 0
     """If > 0, try a chord Newton first (the Jacobian at the guess only, then this many
     residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
@@ -102,6 +109,8 @@ class CodegenSettings:
     def __post_init__(self):
         if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
             raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
+        if not self.cold_start_load_number >= 0:
+            raise ValueError(f"cold_start_load_number must be >= 0, got {self.cold_start_load_number!r}")
         if int(self.max_iter) != self.max_iter or self.max_iter < 1:
             raise ValueError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
         if int(self.load_continuation_stages) != self.load_continuation_stages or self.load_continuation_stages < 0:
@@ -190,8 +199,8 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
     """
     settings = settings or CodegenSettings()
     cache = model.__dict__.setdefault("_codegen_solve_functions", {})
-    key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions,
-           settings.load_continuation_stages, settings.chord_iterations)
+    # The whole (frozen) settings: a hand-picked subset once missed a field that changes the graph.
+    key = settings
     if key in cache:
         return cache[key]
     graph = model.graph
@@ -263,7 +272,12 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
             )
             keep = ca.Function(model.name + "_keep", [zz, qq, ww, pp, *placeholders], placeholders + [ca.MX(0)])
             switch = ca.Function.conditional(model.name + "_fallback", [fallback], keep)
-            result = switch(first[-1], z0, q, w, p, *first)
+            # Cold start under a large load: follow the load instead of trusting direct Newton
+            # (the same policy as the Python solve, with the same load number Function).
+            cold = ca.norm_inf(z0) == 0 if z0.numel() else ca.MX(1)
+            heavy = model.load_number_function(q, w, p) > settings.cold_start_load_number
+            use_first = ca.logic_and(first[-1], ca.logic_not(ca.logic_and(cold, heavy)))
+            result = switch(use_first, z0, q, w, p, *first)
             continued = result[-1]
             result = list(result[:-1])
         else:
@@ -336,8 +350,8 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
 
     settings = settings or CodegenSettings()
     cache = model.__dict__.setdefault("_codegen_warm_step_functions", {})
-    key = (settings.tolerance, settings.max_iter, settings.specialize, settings.derivative_directions,
-           settings.load_continuation_stages, settings.warm_chord_iterations, settings.warm_broyden)
+    # The whole (frozen) settings: a hand-picked subset once missed a field that changes the graph.
+    key = settings
     if key in cache:
         return cache[key]
     graph = model.graph

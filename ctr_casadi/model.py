@@ -185,25 +185,35 @@ class ShapeModel:
         points = [] if loads is None else [(s, (0.0, 0.0, 0.0)) for s, _ in loads.point_forces]
         return Loads(point_forces=points).encode(self.n_tubes, self.point_force_slots)
 
+    @property
+    def load_number_function(self) -> ca.Function:
+        """load_number(q, w, p): how hard the loads bend the robot — sum of |F| l_1^2, |M| l_1 and
+        the distributed load (plus self-weight) times l_1^3, over the innermost tube's EI_1.
+        One definition for the Python solve and the generated C (cold-start policy)."""
+        if not hasattr(self, "_load_number_function"):
+            from .layout import SymbolicTubes
+            from .loads import LoadVectorLayout
+
+            q, w, p = self._sx_inputs()
+            tubes = SymbolicTubes.from_design_vector(p, self.n_tubes)
+            tip_forces, tip_moment, point_s, point_f, distributed, gravity = LoadVectorLayout(
+                self.n_tubes, self.point_force_slots).split(w)
+            length = tubes.length[0] - q[self.n_tubes]
+            forces = sum(ca.norm_2(tip_forces[:, i]) for i in range(self.n_tubes))
+            # A point force at s = 0 acts on the base plate and does not bend the robot.
+            forces += sum(ca.if_else(point_s[k] > 0, ca.norm_2(point_f[:, k]), 0)
+                          for k in range(self.point_force_slots))
+            per_length = ca.norm_2(distributed) + ca.norm_2(gravity) * sum(tubes.mass_per_length)
+            total = forces * length**2 + ca.norm_2(tip_moment) * length + per_length * length**3
+            self._load_number_function = ca.Function(
+                self.name + "_load_number", [q, w, p], [total / tubes.bending_stiffness[0]],
+                ["q", "w", "p"], ["load_number"])
+        return self._load_number_function
+
     def load_number(self, actuation: Actuation, loads: Loads | None, robot: Robot | None = None) -> float:
-        """How hard the loads bend the robot: sum of |F| l_1^2, |M| l_1 and the distributed load
-        times l_1^3, over the innermost tube's bending stiffness EI_1 (0 for no load)."""
-        robot = self.robot if robot is None else robot
-        if loads is None:
-            return 0.0
-        length = float(actuation.tip_arc_lengths(robot)[0])
-        ei = robot.tubes[0].bending_stiffness
-        forces = [np.linalg.norm(f) for f in loads.tip_forces.values()]
-        # A point force at s = 0 acts on the base plate and does not bend the robot.
-        forces += [np.linalg.norm(f) for s, f in loads.point_forces if s > 0]
-        total = sum(forces) * length**2
-        if loads.tip_moment is not None:
-            total += np.linalg.norm(loads.tip_moment) * length
-        per_length = np.linalg.norm(loads.distributed_force) if loads.distributed_force is not None else 0.0
-        if loads.gravity is not None:
-            per_length += np.linalg.norm(loads.gravity) * sum(t.area * t.density for t in robot.tubes)
-        total += per_length * length**3
-        return float(total / ei)
+        """``load_number_function`` for a validated actuation and load (0 for no load)."""
+        q, w, p = self.encode(actuation, loads, robot)
+        return float(self.load_number_function(q, w, p))
 
     def default_guess(self, q, w, p) -> np.ndarray:
         """Zero bending moment and zero torsion."""
@@ -234,7 +244,7 @@ class ShapeModel:
         q, w, p = self.encode(actuation, loads, robot)
         z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
         follow_load = (self.settings.continuation and guess is None
-                       and self.load_number(actuation, loads, robot) > self.settings.cold_start_load_number)
+                       and float(self.load_number_function(q, w, p)) > self.settings.cold_start_load_number)
         start = time.perf_counter()
         result = self.solver.solve(
             q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,

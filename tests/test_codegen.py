@@ -340,3 +340,25 @@ def test_fallback_flag_is_residual_and_branch_test(model, stages):
         expected = stages_ok and sign_0 == det_sign(model, z, q, w, p) != 0
         assert float(named["converged"]) == float(expected)
     assert fallbacks >= 2
+
+
+def test_cold_start_under_a_large_load_follows_the_load(build_dir):
+    """A cold generated solve under the Table 3 forces (load number ~ 40): direct fast_newton from
+    the zero guess converges here to another branch (no branch test possible there), so the
+    generated solve follows the load like the Python solve and lands on the Python root."""
+    model = cc.PCSModel(cc.presets.table2(), pieces_per_section=5, order=2, point_force_slots=0)
+    actuation = cc.Actuation(alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
+                             beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344))
+    loads = cc.presets.table3_loads()
+    assert model.load_number(actuation, loads) > CodegenSettings().cold_start_load_number
+    python = model.solve(actuation, loads)
+    assert python.converged
+    generated = cc.codegen.generate(model, build_dir)
+    cold = generated.solve(actuation, loads)
+    assert cold.converged and cold.strategy == "fast-newton+load-continuation"
+    np.testing.assert_allclose(cold.tip_position, python.tip_position, atol=1e-9)
+    # Without the policy the direct attempt "converges" to a different shape: what the policy is for.
+    trusting = cc.codegen.generate(model, build_dir, settings=CodegenSettings(cold_start_load_number=float("inf")))
+    direct = trusting.solve(actuation, loads)
+    assert direct.converged and direct.strategy == "fast-newton"
+    assert np.linalg.norm(direct.tip_position - python.tip_position) > 1e-3
