@@ -161,7 +161,7 @@ class ShapeModel:
     @property
     def solver(self) -> NewtonSolver:
         if self._solver is None:
-            self._solver = NewtonSolver(self.residual_function, self.settings)
+            self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
         return self._solver
 
     # --- numeric inputs -------------------------------------------------------------------
@@ -242,13 +242,14 @@ class ShapeModel:
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
         """Solve the shape for one actuation and load (``robot`` overrides the design)."""
         q, w, p = self.encode(actuation, loads, robot)
-        z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
+        cold = self.default_guess(q, w, p)
+        z0 = cold if guess is None else self._check_guess(guess)
         follow_load = (self.settings.continuation and guess is None
                        and float(self.load_number_function(q, w, p)) > self.settings.cold_start_load_number)
         start = time.perf_counter()
         result = self.solver.solve(
             q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
-            unloaded_w=self.unloaded_load_vector(loads), cold_guess=self.default_guess(q, w, p),
+            unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold,
         )
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(

@@ -73,10 +73,13 @@ class SolveResult:
 class NewtonSolver:
     """Newton rootfinder (exact Jacobian, line search) on ``residual(z, q, w, p) = 0``."""
 
-    def __init__(self, residual_function: ca.Function, settings: SolverSettings | None = None):
+    def __init__(self, residual_function: ca.Function, settings: SolverSettings | None = None,
+                 jacobian_function: ca.Function | None = None):
+        """``jacobian_function(z, q, w, p)`` = d residual / d z, for the continuation's branch test;
+        pass the model's (``ShapeModel.shooting_jacobian_function``) so it is built once."""
         self.settings = settings or SolverSettings()
         self.residual_function = residual_function
-        self._jacobian_function = None
+        self._jacobian_function = jacobian_function
         self.rootfinder = ca.rootfinder(
             "newton_" + residual_function.name(),
             "newton",
