@@ -1,15 +1,24 @@
-"""ctr_casadi: shapes of externally loaded concentric tube robots, built as CasADi graphs."""
+"""ctr_casadi: shapes of externally loaded concentric tube robots, built as CasADi graphs.
 
-from . import codegen, jacobians, presets
-from .batch import solve_batch
-from .cosserat import CosseratModel
-from .loads import DEFAULT_GRAVITY, Loads
-from .paths import PathResult, PathSettings, follow_path
-from .pcc import PCCModel
-from .pcs import PCSModel
-from .robot import Actuation, Robot, Tube
-from .solution import Solution
-from .solver import SolverSettings
+The package reads top-down in layers (docs/architecture.md): ``description`` (robots, loads,
+presets) -> ``layout`` (named vectors, segments) -> ``numerics`` (convergence, Newton,
+continuation, Lyapunov loop) -> ``models`` (one file of physics each) -> ``analysis`` (tip
+Jacobians) -> ``codegen`` (generated C) -> ``apps`` (paths, batches, Rerun, figures) ->
+``cli`` and ``bench``.
+"""
+
+from . import codegen
+from .analysis import jacobians
+from .apps.batch import solve_batch
+from .apps.paths import PathResult, PathSettings, follow_path
+from .description import presets
+from .description.loads import DEFAULT_GRAVITY, Loads
+from .description.robot import Actuation, Robot, Tube
+from .models.cosserat import CosseratModel
+from .models.pcc import PCCModel
+from .models.pcs import PCSModel
+from .models.solution import Solution
+from .numerics.newton import SolverSettings
 
 __all__ = [
     "Actuation",

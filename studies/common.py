@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 import ctr_casadi as cc
-from ctr_casadi.paths import TextProgressBar
+from tqdm import tqdm
 
 STUDIES_DIR = Path(__file__).resolve().parent
 
@@ -43,16 +43,19 @@ def parse_arguments(name: str, description: str, argv=None, extra=None) -> argpa
 
 
 class Progress:
-    """A progress bar on stderr (``paths.TextProgressBar``), or nothing when disabled."""
+    """A progress bar on stderr (tqdm), or nothing when disabled."""
 
     def __init__(self, total: int, label: str, enabled: bool = True):
         self.done = 0
-        self.bar = TextProgressBar(total, label=label) if enabled else None
+        self.bar = tqdm(total=total, desc=label, file=sys.stderr, disable=not enabled)
 
     def step(self, note: str = "") -> None:
         self.done += 1
-        if self.bar is not None:
-            self.bar.update(self.done, note)
+        self.bar.update(1)
+        if note:
+            self.bar.set_postfix_str(note)
+        if self.done >= self.bar.total:
+            self.bar.close()
 
 
 def _cell(value) -> str:

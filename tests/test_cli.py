@@ -51,10 +51,10 @@ def test_bad_input_is_one_line(capsys, argv, message):
 
 
 def test_non_converged_exit_status(capsys, monkeypatch):
-    import ctr_casadi.cli as cli
-    from ctr_casadi.solver import SolverSettings
+    import ctr_casadi.cli.commands as commands
+    from ctr_casadi.numerics.newton import SolverSettings
 
-    real = cli.make_model
+    real = commands.make_model
 
     def impatient(args, robot):
         model = real(args, robot)
@@ -62,7 +62,7 @@ def test_non_converged_exit_status(capsys, monkeypatch):
         model._solver = None
         return model
 
-    monkeypatch.setattr(cli, "make_model", impatient)
+    monkeypatch.setattr(commands, "make_model", impatient)
     assert main(SOLVE + TABLE3 + ["--json", "--steps", "10"]) == 1
     assert json.loads(capsys.readouterr().out)["converged"] is False
 

@@ -162,13 +162,13 @@ def test_global_equilibrium_point_loads(table2):
         moment += np.cross(point_on_backbone(sol, tips[i]), force)
     for s, force in loads.point_forces:
         moment += np.cross(point_on_backbone(sol, s), force)
-    states = np.asarray(model.graph.call({"z": sol.unknowns, "q": actuation.q,
-                                          "w": loads.encode(3, 2), "p": table2.design_vector()})["states"])
-    base_moment = states[13:16, 0]
+    q, w, p = model.encode(actuation, loads)
+    states = np.asarray(model.graph.call({"z": sol.unknowns, "q": q, "w": w, "p": p})["states"])
+    base_moment = states[model.state_layout.moment, 0]
     scale = np.linalg.norm(moment)
     assert np.linalg.norm(base_moment - moment) <= 1e-9 * scale
     # The tip moment is carried at the tip itself (the distal boundary condition).
-    np.testing.assert_allclose(states[13:16, -1], loads.tip_moment, atol=1e-12)
+    np.testing.assert_allclose(states[model.state_layout.moment, -1], loads.tip_moment, atol=1e-12)
 
 
 def test_distributed_load_and_gravity_balance(table2):
@@ -193,7 +193,7 @@ def test_distributed_load_and_gravity_balance(table2):
         weight = np.sum(mass * (tips > mid_s))
         f = np.array([0.0, 0.3, 0.0]) + weight * np.array([0.0, -9.81, 0.0])
         moment += (s[b] - s[a]) * np.cross(0.5 * (pos[a] + pos[b]), f)  # trapezoid on p
-    assert np.linalg.norm(states[13:16, 0] - moment) <= 1e-5 * np.linalg.norm(moment)
+    assert np.linalg.norm(states[model.state_layout.moment, 0] - moment) <= 1e-5 * np.linalg.norm(moment)
 
 
 def test_non_converging_solve_is_reported(table2, demo):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi import figures
+from ctr_casadi.apps import figures
 from ctr_casadi.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.jacobians import rotation_vector, tip_jacobians
+from ctr_casadi.analysis.jacobians import rotation_vector, tip_jacobians
 
 from . import references
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.lyapunov import LyapunovSettings, LyapunovSolver
+from ctr_casadi.numerics.lyapunov import LyapunovSettings
 
 TIGHT = LyapunovSettings(torsion_tolerance=1e-10, position_tolerance=1e-11, max_iter=3000)
 
@@ -62,7 +62,7 @@ def test_converged_loop_is_an_equilibrium_of_the_shooting_formulation(paper_mode
     q, w, p = paper_model.encode(actuation, loads)
     states = np.asarray(paper_model.graph.call({"z": loop.unknowns, "q": q, "w": w, "p": p})["states"])
     ei_total = sum(t.bending_stiffness for t in table2.tubes)
-    m0 = states[13:16, 0]  # the base moment that eq. 6 gave with the fed-back corners
+    m0 = states[paper_model.state_layout.moment, 0]  # the base moment that eq. 6 gave with the fed-back corners
     guess = np.concatenate([m0[:2] / ei_total, loop.unknowns[:3], [m0[2] / ei_total]])
     residual = np.asarray(shooting_model.residual_function(guess, q, w, p)).ravel()
     assert np.max(np.abs(residual)) < 1e-8
@@ -82,7 +82,7 @@ def test_torsional_jacobian_is_the_total_derivative(paper_model):
     actuation, loads = cc.presets.demo_actuation(), cc.presets.table3_loads().scaled(0.5)
     solution = paper_model.solve(actuation, loads)
     q, w, p = paper_model.encode(actuation, loads)
-    solver = LyapunovSolver(paper_model)
+    solver = paper_model.lyapunov_solver
     T = solver.torsional_jacobian(solution.unknowns, q, w, p)
     # Chord iterations on the P block (its Jacobian at the solution) hold tau_0 and find P.
     chord = np.asarray(paper_model.shooting_jacobian_function(solution.unknowns, q, w, p))[3:, 3:]
@@ -124,4 +124,4 @@ def test_lyapunov_needs_the_paper_formulation(table2, shooting_model):
     with pytest.raises(ValueError, match="formulation"):
         shooting_model.solve(cc.presets.demo_actuation(), solver="lyapunov")
     with pytest.raises(ValueError, match="formulation"):
-        LyapunovSolver(shooting_model)
+        shooting_model.lyapunov_solver

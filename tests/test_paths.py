@@ -9,7 +9,8 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.cli import main
-from ctr_casadi.paths import TABLE6, path_lengths, table6_actuations
+from ctr_casadi.apps.paths import path_lengths
+from ctr_casadi.description.presets import TABLE6, table6_path
 
 
 @pytest.fixture(scope="module")
@@ -59,8 +60,8 @@ def test_table6_increments_follow_the_documented_signs():
 
 
 def test_table6_stride_keeps_start_and_end():
-    full = table6_actuations(3)
-    strided = table6_actuations(3, stride=6)
+    full = table6_path(3)
+    strided = table6_path(3, stride=6)
     assert len(strided) == 20
     np.testing.assert_array_equal(strided[0].q, full[0].q)
     np.testing.assert_array_equal(strided[-1].q, full[-1].q)
@@ -70,7 +71,7 @@ def test_table6_stride_keeps_start_and_end():
 @pytest.mark.parametrize("k, stride", [(0, 1), (5, 1), (1.5, 1), (1, 0), (1, 2.5)])
 def test_table6_bad_arguments(k, stride):
     with pytest.raises(ValueError):
-        table6_actuations(k, stride=stride)
+        table6_path(k, stride=stride)
 
 
 def test_path_length_metric():
@@ -140,7 +141,7 @@ def test_the_same_robot_does_not_snap_without_relative_rotation_through_pi():
 def test_unconverged_steps_are_reported(table5):
     strict = cc.CosseratModel(table5, steps_per_segment=10,
                               settings=cc.SolverSettings(max_iter=1, continuation=False))
-    acts = table6_actuations(3, stride=20)
+    acts = table6_path(3, stride=20)
     result = cc.follow_path(strict, acts, settings=cc.PathSettings(warm_start=False))
     failed = [step for step in result.steps if not step.solution.converged]
     assert failed and not result.converged

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.pcs import PCSModel, arc_piece, sinc_of_square
+from ctr_casadi.models.pcs import PCSModel
+from ctr_casadi.models.physics import arc_piece, sinc_of_square
 
 from .references import circular_arc_chain, constant_strain_arc
 

@@ -10,13 +10,8 @@ import pytest
 import rerun as rr
 
 import ctr_casadi as cc
-from ctr_casadi.rerun_logging import (
-    RerunLogger,
-    RerunSink,
-    TUBE_COLORS,
-    add_rerun_arguments,
-    sink_from_args,
-)
+from ctr_casadi.apps.rerun_logging import TUBE_COLORS, RerunLogger, RerunSink
+from ctr_casadi.cli.arguments import add_rerun_arguments, sink_from_args
 
 
 def read_rrd(path):

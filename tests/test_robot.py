@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
+from ctr_casadi.layout.vectors import LoadVector
 
 MM = 1e-3
 
@@ -117,7 +118,7 @@ def test_load_vector_layout():
         tip_forces={1: (1, 2, 3)}, tip_moment=(4, 5, 6), point_forces=[(0.05, (7, 8, 9))],
         distributed_force=(10, 11, 12), gravity=(13, 14, 15),
     )
-    w = loads.encode(3, 2)
+    w = LoadVector(3, 2).encode(loads)
     assert w.shape == (3 * 3 + 3 + 8 + 6,)
     np.testing.assert_array_equal(w[3:6], [1, 2, 3])
     np.testing.assert_array_equal(w[9:12], [4, 5, 6])
@@ -125,7 +126,7 @@ def test_load_vector_layout():
     np.testing.assert_array_equal(w[16:20], 0)
     np.testing.assert_array_equal(w[20:], [10, 11, 12, 13, 14, 15])
     with pytest.raises(ValueError, match="point_force_slots"):
-        loads.encode(3, 0)
+        LoadVector(3, 0).encode(loads)
 
 
 @pytest.mark.parametrize(

@@ -39,8 +39,8 @@ import casadi as ca
 import numpy as np
 
 import ctr_casadi as cc
-from ctr_casadi.pcs import PCSModel
-from ctr_casadi.robot import TUBE_PARAMETERS
+from ctr_casadi.models.pcs import PCSModel
+from ctr_casadi.description.robot import TUBE_PARAMETERS
 
 _WIDTH = len(TUBE_PARAMETERS)
 _LS, _LC, _KAPPA, _OD = (TUBE_PARAMETERS.index(k) for k in ("straight_length", "curved_length", "precurvature", "outer_diameter"))

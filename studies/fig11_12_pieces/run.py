@@ -12,8 +12,8 @@ from __future__ import annotations
 import json
 
 import ctr_casadi as cc
-from ctr_casadi.pcc import PCCModel
-from ctr_casadi.pcs import PCSModel
+from ctr_casadi.models.pcc import PCCModel
+from ctr_casadi.models.pcs import PCSModel
 from studies.common import (Progress, box_plot, compare_to_reference, environment_note, parse_arguments,
                             summarize, table6_configurations, tip_weight, write_table)
 

@@ -13,7 +13,7 @@ import json
 import numpy as np
 
 import ctr_casadi as cc
-from ctr_casadi.pcs import PCSModel
+from ctr_casadi.models.pcs import PCSModel
 from studies.common import (Progress, box_plot, compare_to_reference, environment_note, parse_arguments,
                             summarize, table6_configurations, tip_weight, write_table)
 
@@ -32,7 +32,7 @@ def plot_shapes(robot, models, reference, path) -> list[dict]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ctr_casadi.figures import plot_backbones
+    from ctr_casadi.apps.figures import plot_backbones
 
     actuation = cc.presets.table6_start()
     fig = plt.figure(figsize=(13, 4.5))

@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 
 import ctr_casadi as cc
-from ctr_casadi.pcc import PCCModel
-from ctr_casadi.pcs import PCSModel
+from ctr_casadi.models.pcc import PCCModel
+from ctr_casadi.models.pcs import PCSModel
 from studies.common import (Progress, box_plot, compare_to_reference, environment_note, paper_load_cases,
                             parse_arguments, random_table2_configurations, summarize, write_table)
 

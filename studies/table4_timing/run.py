@@ -16,8 +16,8 @@ import json
 import numpy as np
 
 import ctr_casadi as cc
-from ctr_casadi.pcc import PCCModel
-from ctr_casadi.pcs import PCSModel
+from ctr_casadi.models.pcc import PCCModel
+from ctr_casadi.models.pcs import PCSModel
 from studies.common import (Progress, environment_note, paper_load_cases, parse_arguments,
                             random_table2_configurations, tip_error_percent, write_table)
 

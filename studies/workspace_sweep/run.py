@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 import ctr_casadi as cc
-from ctr_casadi.pcs import PCSModel
+from ctr_casadi.models.pcs import PCSModel
 from studies.common import Progress, environment_note, parse_arguments, random_table2_configurations, write_table
 from studies.design_optimization.problem import DesignProblem, DesignSettings, optimize_from
 
@@ -50,7 +50,7 @@ def sample_workspace(count: int, seed: int) -> list[cc.Actuation]:
 def solve_workspace(actuations, pieces: int, chunk: int, threads: int, use_codegen: bool, progress: Progress | None):
     """Tips of every actuation through the batch solve; returns (tips, converged, info)."""
     from ctr_casadi import codegen
-    from ctr_casadi.batch import solve_batch
+    from ctr_casadi.apps.batch import solve_batch
 
     model = PCSModel(cc.presets.table2(), pieces_per_section=pieces)
     info = {"pieces_per_section": pieces, "threads": threads}
@@ -99,7 +99,7 @@ def log_rerun(tips: np.ndarray, path, example: cc.Solution | None) -> None:
     """The point cloud (and one example shape) to an .rrd file through ``ctr_casadi.rerun_logging``."""
     import rerun as rr
 
-    from ctr_casadi.rerun_logging import RerunLogger, RerunSink
+    from ctr_casadi.apps.rerun_logging import RerunLogger, RerunSink
 
     logger = RerunLogger(cc.presets.table2(), RerunSink.save(path), application_id="ctr_casadi_workspace")
     z = tips[:, 2]

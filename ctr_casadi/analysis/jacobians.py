@@ -20,9 +20,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .model import ShapeModel
-from .robot import Robot
-from .solution import Solution
+from ..description.robot import Robot
+from ..models.base import ShapeModel
+from ..models.solution import Solution
 
 
 def _vee_of_product(dR, R_inverse):
@@ -35,28 +35,16 @@ def _vee_of_product(dR, R_inverse):
     return 0.5 * ca.vertcat(W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1])
 
 
-def wrench_selection(model: ShapeModel) -> np.ndarray:
-    """(load size x 6) matrix placing (tip force on tube 0, tip moment) into the load vector."""
-    n = model.n_tubes
-    selection = np.zeros((model.load_size, 6))
-    for k in range(3):
-        selection[k, k] = 1.0
-        selection[3 * n + k, 3 + k] = 1.0
-    return selection
-
-
 def tip_jacobian_function(model: ShapeModel, derivative_directions: int = 2) -> ca.Function:
     """``<model>_jacobians(q, w, p, z) -> (jacobian_actuation 6x2n, compliance 6x6)`` at a root z.
 
-    Built once per model (and ``derivative_directions``, see ``codegen.CodegenSettings``) from
+    Built once per model (and ``derivative_directions``, see ``ShapeModel.graph_with_directions``) from
     ``model.graph``; cached on the model.
     """
-    from .codegen import graph_wrapper
-
     cache = model.__dict__.setdefault("_tip_jacobian_functions", {})
     if derivative_directions in cache:
         return cache[derivative_directions]
-    graph = graph_wrapper(model, derivative_directions)
+    graph = model.graph_with_directions(derivative_directions)
     z = ca.MX.sym("z", graph.sparsity_in(0))
     q = ca.MX.sym("q", graph.sparsity_in(1))
     w = ca.MX.sym("w", graph.sparsity_in(2))
@@ -64,7 +52,7 @@ def tip_jacobian_function(model: ShapeModel, derivative_directions: int = 2) -> 
     wrench = ca.MX.sym("wrench", 6)
     # The wrench enters as an offset to w: derivatives w.r.t. it at zero offset are the
     # derivatives w.r.t. the tip-force and tip-moment entries of w.
-    out = graph.call({"z": z, "q": q, "w": w + ca.DM(wrench_selection(model)) @ wrench, "p": p})
+    out = graph.call({"z": z, "q": q, "w": w + ca.DM(model.load_layout.wrench_selection()) @ wrench, "p": p})
     residual, position, rotation = out["residual"], out["tip_position"], out["tip_rotation"]
     x = ca.vertcat(q, wrench)
     n_x = x.numel()

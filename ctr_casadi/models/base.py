@@ -5,8 +5,8 @@ A model's graph is ONE CasADi Function
 
     graph(z, q, w, p) -> (residual, tip_position, tip_rotation, states)
 
-of the unknowns z, the actuation q = [alpha, beta], the load vector w (loads.py) and the tube
-design vector p (robot.Robot.design_vector). The Python solve, the generated C, the batch map, the
+of the unknowns z, the actuation q = [alpha, beta], the load vector w and the tube design vector p
+(their named layouts: ``ctr_casadi.layout.vectors``). The Python solve, the generated C, the batch map, the
 Jacobians and the optimization studies all evaluate this same Function.
 """
 
@@ -17,11 +17,14 @@ import time
 import casadi as ca
 import numpy as np
 
-from .loads import Loads, load_vector_size
-from .robot import TUBE_PARAMETERS, Actuation, Robot, integer
+from ..description.loads import Loads
+from ..description.robot import Actuation, Robot
+from ..description.validation import integer
+from ..layout.vectors import DesignVector, LoadVector, StateMatrix
+from ..numerics.convergence import residual_norm
+from ..numerics.newton import NewtonSolver, SolverSettings
+from ..numerics.stability import det_sign, stability_margin
 from .solution import Solution
-from .solver import NewtonSolver, SolverSettings
-
 
 #: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
 #: the output grows with it (10 000 nodes per segment is already far past any accuracy need).
@@ -33,17 +36,10 @@ def check_nodes_per_segment(name: str, value) -> int:
     return integer(name, value, 1, MAX_NODES_PER_SEGMENT)
 
 
-def skew(v):
-    """The cross-product matrix [v]x of a 3-vector (SX/MX/DM)."""
-    return ca.vertcat(
-        ca.horzcat(0, -v[2], v[1]),
-        ca.horzcat(v[2], 0, -v[0]),
-        ca.horzcat(-v[1], v[0], 0),
-    )
-
-
 class ShapeModel:
-    """Base class of the models. Subclasses implement ``_build_graph`` and ``_unpack_states``."""
+    """Base class of the models. Subclasses implement ``_build_graph``; the named layouts
+    ``load_layout``, ``state_layout`` and ``design_layout`` say where everything sits in w, the
+    state matrix and p."""
 
     name = "model"
 
@@ -56,6 +52,9 @@ class ShapeModel:
         self.robot = robot
         self.n_tubes = robot.n_tubes
         self.point_force_slots = int(point_force_slots)
+        self.load_layout = LoadVector(self.n_tubes, self.point_force_slots)
+        self.state_layout = StateMatrix(self.n_tubes)
+        self.design_layout = DesignVector(self.n_tubes)
         self.settings = settings or SolverSettings()
         self.graph: ca.Function = self._build_graph()
         self._solver: NewtonSolver | None = None
@@ -67,11 +66,11 @@ class ShapeModel:
 
     @property
     def load_size(self) -> int:
-        return load_vector_size(self.n_tubes, self.point_force_slots)
+        return self.load_layout.size
 
     @property
     def design_size(self) -> int:
-        return len(TUBE_PARAMETERS) * self.n_tubes
+        return self.design_layout.size
 
     def _sx_inputs(self):
         return (
@@ -91,9 +90,9 @@ class ShapeModel:
 
     def _graph_function(self, z, q, w, p, residual, states, extra_outputs=None) -> ca.Function:
         """Wrap the model's expressions as its graph; tip pose is read off the last state."""
-        unpacked = self._unpack_states(states)
-        tip_position = unpacked["backbone"][:, -1]
-        tip_rotation = ca.reshape(unpacked["frames"][:, -1], 3, 3)
+        tip = states[:, -1]
+        tip_position = tip[self.state_layout.position]
+        tip_rotation = self.state_layout.rotation(tip)
         names = ["residual", "tip_position", "tip_rotation", "states"]
         outputs = [residual, tip_position, tip_rotation, states]
         for key, value in (extra_outputs or {}).items():
@@ -103,20 +102,6 @@ class ShapeModel:
 
     def _build_graph(self) -> ca.Function:  # pragma: no cover - abstract
         raise NotImplementedError
-
-    def _unpack_states(self, states) -> dict:
-        """Rows of the state matrix. Every model so far uses the same state column
-        [s, p (3), R_B (9, column-major), m (3), theta (n), tau (n)]; a model with another layout
-        overrides this."""
-        n = self.n_tubes
-        return {
-            "arc_length": states[0, :],
-            "backbone": states[1:4, :],
-            "frames": states[4:13, :],
-            "internal_moment": states[13:16, :],
-            "twist_angle": states[16 : 16 + n, :],
-            "torsion": states[16 + n : 16 + 2 * n, :],
-        }
 
     @property
     def residual_function(self) -> ca.Function:
@@ -141,6 +126,24 @@ class ShapeModel:
             )
         return self._shooting_jacobian_function
 
+    def graph_with_directions(self, derivative_directions: int, residual_only: bool = False) -> ca.Function:
+        """``graph`` (or its residual alone) called from a Function whose derivatives are built
+        ``derivative_directions`` directions at a time (CasADi option ``max_num_dir``): what the
+        tip Jacobians and the generated solves differentiate."""
+        cache = self.__dict__.setdefault("_graphs_with_directions", {})
+        key = (int(derivative_directions), bool(residual_only))
+        if key not in cache:
+            graph = self.graph
+            args = [ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(graph.n_in())]
+            outputs, names = graph.call(args), graph.name_out()
+            if residual_only:
+                outputs, names = outputs[:1], names[:1]
+            cache[key] = ca.Function(
+                self.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs, graph.name_in(), names,
+                {"max_num_dir": int(derivative_directions)},
+            )
+        return cache[key]
+
     def stability(self, solution: Solution, robot: Robot | None = None) -> tuple[float, int]:
         """(smallest singular value, sign of the determinant) of the shooting Jacobian
         d residual / d z at a solution. The margin goes to 0 and the sign flips at a snap.
@@ -149,10 +152,7 @@ class ShapeModel:
             raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
         q, w, p = self.encode(solution.actuation, solution.loads, robot)
         jac = np.asarray(self.shooting_jacobian_function(solution.unknowns, q, w, p), dtype=float)
-        if jac.size == 0:
-            return float("inf"), 1
-        sign, _ = np.linalg.slogdet(jac)
-        return float(np.linalg.svd(jac, compute_uv=False)[-1]), int(sign)
+        return stability_margin(jac), det_sign(jac)
 
     def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:
         """Smallest singular value of the shooting Jacobian at a solution (-> 0 near a snap)."""
@@ -177,13 +177,13 @@ class ShapeModel:
             raise ValueError(f"loads must be a ctr_casadi.Loads or None, got {type(loads).__name__}")
         actuation.validate_for(robot)
         loads.validate_for(robot, actuation)
-        return actuation.q, loads.encode(self.n_tubes, self.point_force_slots), robot.design_vector()
+        return actuation.q, self.load_layout.encode(loads), robot.design_vector()
 
     def unloaded_load_vector(self, loads: Loads | None) -> np.ndarray:
         """The load vector with every force and moment zeroed but the point-force locations kept
         (the start of load continuation: the segment layout stays the same)."""
         points = [] if loads is None else [(s, (0.0, 0.0, 0.0)) for s, _ in loads.point_forces]
-        return Loads(point_forces=points).encode(self.n_tubes, self.point_force_slots)
+        return self.load_layout.encode(Loads(point_forces=points))
 
     @property
     def load_number_function(self) -> ca.Function:
@@ -191,13 +191,9 @@ class ShapeModel:
         the distributed load (plus self-weight) times l_1^3, over the innermost tube's EI_1.
         One definition for the Python solve and the generated C (cold-start policy)."""
         if not hasattr(self, "_load_number_function"):
-            from .layout import SymbolicTubes
-            from .loads import LoadVectorLayout
-
             q, w, p = self._sx_inputs()
-            tubes = SymbolicTubes.from_design_vector(p, self.n_tubes)
-            tip_forces, tip_moment, point_s, point_f, distributed, gravity = LoadVectorLayout(
-                self.n_tubes, self.point_force_slots).split(w)
+            tubes = self.design_layout.split(p)
+            tip_forces, tip_moment, point_s, point_f, distributed, gravity = self.load_layout.split(w)
             length = tubes.length[0] - q[self.n_tubes]
             forces = sum(ca.norm_2(tip_forces[:, i]) for i in range(self.n_tubes))
             # A point force at s = 0 acts on the base plate and does not bend the robot.
@@ -262,8 +258,7 @@ class ShapeModel:
         """Evaluate the graph at unknowns ``z`` and package the result."""
         out = self.graph.call({"z": z, "q": q, "w": w, "p": p})
         if "residual_norm" not in info:
-            r = np.asarray(out["residual"]).ravel()
-            info["residual_norm"] = float(np.max(np.abs(r))) if r.size else 0.0
+            info["residual_norm"] = residual_norm(out["residual"])
         return self.solution_from_outputs(out, z, **info)
 
     def solution_from_outputs(self, outputs: dict, z, skip=(), **info) -> Solution:
@@ -271,7 +266,7 @@ class ShapeModel:
         extras, from the graph itself or from generated code of it) as a ``Solution``; outputs
         named in ``skip`` are not kept as extras."""
         states = np.asarray(outputs["states"])
-        unpacked = self._unpack_states(states)
+        unpacked = self.state_layout.unpack(states)
         n_points = states.shape[1]
         extras = {
             key: np.asarray(value)
@@ -282,9 +277,9 @@ class ShapeModel:
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),
             tip_rotation=np.asarray(outputs["tip_rotation"]),
-            backbone=np.asarray(unpacked["backbone"]).T,
+            backbone=np.asarray(unpacked["position"]).T,
             arc_length=np.asarray(unpacked["arc_length"]).ravel(),
-            frames=np.asarray(unpacked["frames"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
+            frames=np.asarray(unpacked["frame"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
             twist_angle=np.asarray(unpacked["twist_angle"]).T,
             torsion=np.asarray(unpacked["torsion"]).T,
             unknowns=np.asarray(z, dtype=float).ravel(),

@@ -36,13 +36,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import presets
-from .batch import solve_batch
-from .codegen import CodegenSettings, default_build_dir, generate
-from .cosserat import CosseratModel
-from .robot import Actuation
+from ..apps.batch import solve_batch
+from ..codegen import CodegenSettings, default_build_dir, generate
+from ..description import presets
+from ..description.robot import Actuation
+from ..models.cosserat import CosseratModel
+from ..models.pcs import PCSModel
 
-HARNESS_SOURCE = Path(__file__).resolve().parents[1] / "examples" / "c" / "bench_harness.c"
+HARNESS_SOURCE = Path(__file__).resolve().parents[2] / "examples" / "c" / "bench_harness.c"
 
 
 @dataclass(frozen=True)
@@ -71,8 +72,6 @@ def model_cases(settings: BenchSettings):
     """(label, constructor) of every benchmarked model, on the Table 2 robot."""
     cases = []
     if settings.include_pcs:
-        from .pcs import PCSModel
-
         for order in (1, 2):
             for pieces in (5, 10):
                 cases.append((f"PCS o{order}, {pieces} pcs", lambda r, o=order, n=pieces: PCSModel(r, pieces_per_section=n, order=o)))

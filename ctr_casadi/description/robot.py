@@ -13,6 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .validation import real, vector
+
 #: Two arc lengths closer than this [m] count as equal in the ordering rules of the actuation
 #: (coincident tips are valid; 0.155 - 0.1 and 0.135 - 0.08 differ by round-off only).
 LENGTH_TOLERANCE = 1e-12
@@ -28,40 +30,6 @@ TUBE_PARAMETERS = (
     "shear_modulus",
     "density",
 )
-
-
-def _finite(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def integer(name: str, value, minimum: int, maximum: int | None = None) -> int:
-    """``value`` as an int in [minimum, maximum], else a ValueError naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or int(value) != value:
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    value = int(value)
-    if value < minimum or (maximum is not None and value > maximum):
-        bound = f"in [{minimum}, {maximum}]" if maximum is not None else f">= {minimum}"
-        raise ValueError(f"{name} must be an integer {bound}, got {value!r}")
-    return value
-
-
-def _vector(name: str, values, length: int | None = None) -> tuple[float, ...]:
-    try:
-        if isinstance(values, (str, bytes)):
-            raise TypeError
-        items = list(values)
-    except TypeError:
-        raise ValueError(f"{name} must be a sequence of numbers, got {values!r}") from None
-    if length is not None and len(items) != length:
-        raise ValueError(f"{name} must have length {length}, got {len(items)}")
-    return tuple(_finite(f"{name}[{k}]", v) for k, v in enumerate(items))
 
 
 @dataclass(frozen=True)
@@ -87,7 +55,7 @@ class Tube:
 
     def __post_init__(self):
         for name in TUBE_PARAMETERS:
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            object.__setattr__(self, name, real(name, getattr(self, name)))
         if self.outer_diameter <= 0:
             raise ValueError(f"outer_diameter must be > 0, got {self.outer_diameter}")
         if self.inner_diameter < 0:
@@ -196,8 +164,8 @@ class Actuation:
     """Base position beta_i >= 0 [m] of each tube behind the base plate (innermost first)."""
 
     def __post_init__(self):
-        alpha = _vector("alpha", self.alpha)
-        beta = _vector("beta", self.beta, len(alpha))
+        alpha = vector("alpha", self.alpha)
+        beta = vector("beta", self.beta, len(alpha))
         object.__setattr__(self, "alpha", alpha)
         object.__setattr__(self, "beta", beta)
 

@@ -1,9 +1,8 @@
 """Solving a model's residual equations: CasADi's Newton rootfinder with the exact Jacobian of the
-model graph, wrapped in load and rotation continuation for hard cases.
+model graph, wrapped in load and rotation continuation (``continuation.py``) for hard cases.
 
 The solver never decides convergence from the rootfinder's word alone: it re-evaluates the
-residual at the returned unknowns and calls the solve converged only if that residual is finite
-and below ``SolverSettings.tolerance``.
+residual at the returned unknowns and applies the one rule of ``convergence.py``.
 """
 
 from __future__ import annotations
@@ -13,50 +12,44 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .robot import integer
+from ..description.validation import count, flag, number, positive, setting, validate_fields
+from .continuation import ContinuationRules, follow
+from .convergence import is_converged, residual_norm
+from .stability import det_sign
 
 
 @dataclass(frozen=True)
 class SolverSettings:
     """Settings of the Newton solve and of its continuation fallback."""
 
-    tolerance: float = 1e-9
+    tolerance: float = setting(1e-9, positive())
     """Convergence threshold on the max-abs residual [1/m] (residuals are curvatures)."""
-    max_iter: int = 30
+    max_iter: int = setting(30, count(1))
     """Newton iterations allowed per (continuation) solve."""
-    line_search: bool = True
+    line_search: bool = setting(True, flag())
     """Use CasADi's line search in the Newton iterations."""
-    continuation: bool = True
+    continuation: bool = setting(True, flag())
     """On failure, continue in the load (then in the tube rotations) from an easier problem."""
-    continuation_steps: int = 4
+    continuation_steps: int = setting(4, count(1))
     """Initial number of continuation steps from the easy problem to the real one (adapted)."""
-    corrector_max_iter: int = 6
+    corrector_max_iter: int = setting(6, count(1))
     """A continuation step whose Newton corrector needs more iterations is rejected and halved."""
-    cold_start_load_number: float = 1.0
+    cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
     """Without a guess, loads whose load number (force x l_1^2 / EI_1 summed over the loads,
     see ``ShapeModel.load_number``) exceeds this are followed from the unloaded robot instead of
     tried by direct Newton, which can converge there to an unstable (looped) equilibrium."""
-    max_continuation_solves: int = 64
+    max_continuation_solves: int = setting(64, count(1))
     """Cap on rootfinder calls in one continuation (steps are halved on failure)."""
-    min_continuation_step: float = 1e-3
+    min_continuation_step: float = setting(1e-3, number(0.0, 1.0, low_open=True))
     """Smallest continuation step (fraction of the path); a path that needs less has a fold."""
 
     def __post_init__(self):
-        for name in ("tolerance", "cold_start_load_number", "min_continuation_step"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-                raise ValueError(f"{name} must be a number, got {value!r}")
-        for name in ("line_search", "continuation"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
-            raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
-        if not 0 < self.min_continuation_step <= 1:
-            raise ValueError(f"min_continuation_step must be in (0, 1], got {self.min_continuation_step}")
-        if not self.cold_start_load_number >= 0:
-            raise ValueError(f"cold_start_load_number must be >= 0, got {self.cold_start_load_number}")
-        for name in ("max_iter", "continuation_steps", "max_continuation_solves", "corrector_max_iter"):
-            integer(name, getattr(self, name), 1)
+        validate_fields(self)
+
+    @property
+    def continuation_rules(self) -> ContinuationRules:
+        return ContinuationRules(self.continuation_steps, self.corrector_max_iter, self.max_continuation_solves,
+                                 self.min_continuation_step)
 
 
 @dataclass
@@ -97,61 +90,36 @@ class NewtonSolver:
         )
 
     def _residual_norm(self, z, q, w, p) -> float:
-        r = np.asarray(self.residual_function(z, q, w, p)).ravel()
-        norm = float(np.max(np.abs(r))) if r.size else 0.0
-        return norm if np.isfinite(norm) else float("inf")
+        return residual_norm(self.residual_function(z, q, w, p), z)
 
     def _newton(self, z0, q, w, p):
+        """(z, converged, residual norm, iterations) of one rootfinder call from z0."""
         z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
         iterations = int(self.rootfinder.stats()["iter_count"])
-        norm = self._residual_norm(z, q, w, p) if np.all(np.isfinite(z)) else float("inf")
-        return z, norm <= self.settings.tolerance, norm, iterations
+        norm = self._residual_norm(z, q, w, p)
+        return z, is_converged(norm, self.settings.tolerance), norm, iterations
 
-    def _det_sign(self, z, q, w, p) -> int:
-        """Sign of det(d residual / d z): constant along a branch, flips at a fold or snap."""
+    def jacobian(self, z, q, w, p) -> np.ndarray:
+        """d residual / d z at z (exact)."""
         if self._jacobian_function is None:
             f = self.residual_function
             args = [ca.MX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(f.n_in())]
             self._jacobian_function = ca.Function(
                 f.name() + "_jacobian", args, [ca.jacobian(f(*args), args[0])])
-        jac = np.asarray(self._jacobian_function(z, q, w, p), dtype=float)
-        if jac.size == 0 or not np.all(np.isfinite(jac)):
-            return 1 if jac.size == 0 else 0
-        return int(np.linalg.slogdet(jac)[0])
+        return np.asarray(self._jacobian_function(z, q, w, p), dtype=float)
+
+    def _det_sign(self, z, q, w, p) -> int:
+        """Sign of det(d residual / d z): constant along a branch, flips at a fold or snap."""
+        return det_sign(self.jacobian(z, q, w, p))
 
     def _continue(self, z, start, end, p):
-        """Follow (q, w) linearly from ``start`` (solved by ``z``) to ``end``.
-
-        Secant predictor, Newton corrector. A step is accepted only if the corrector converges
-        within ``corrector_max_iter`` iterations and the sign of det(d residual / d z) is the one
-        at the start: a sign change means the corrector crossed a fold or jumped to another
-        equilibrium branch. Rejected steps are halved; below ``min_continuation_step`` the path
-        cannot be followed and the continuation fails: a fold of the load path (the robot snaps), or
-        a fork at a symmetric actuation (e.g. alpha = (pi/2, -pi/2) under a load in the symmetry
-        plane), where the branch followed turns unstable and the stable shapes are its two mirror
-        images — which one the robot takes is not decided by the model, so no side is picked.
-        """
-        (q0, w0), (q1, w1) = start, end
-        t, dt = 0.0, 1.0 / self.settings.continuation_steps
-        t_prev, z_prev = None, None
-        iterations, calls = 0, 0
-        sign = self._det_sign(z, q0, w0, p)
-        while t < 1.0 and calls < self.settings.max_continuation_solves:
-            if dt < self.settings.min_continuation_step:
-                break
-            t_next = min(1.0, t + dt)
-            z_pred = z if z_prev is None else z + (z - z_prev) * (t_next - t) / (t - t_prev)
-            q = q0 + t_next * (q1 - q0)
-            w = w0 + t_next * (w1 - w0)
-            z_try, ok, _, its = self._newton(z_pred, q, w, p)
-            iterations += its
-            calls += 1
-            if ok and its <= self.settings.corrector_max_iter and self._det_sign(z_try, q, w, p) == sign:
-                t_prev, z_prev, z, t = t, z, z_try, t_next
-                dt = min(1.5 * dt, 1.0 - t) if t < 1.0 else dt
-            else:
-                dt /= 2
-        return z, t >= 1.0, iterations
+        """``continuation.follow`` from ``start`` = (q0, w0) to ``end`` with this solver."""
+        result = follow(
+            lambda z0, q, w: self._newton(z0, q, w, p),
+            lambda z0, q, w: self._det_sign(z0, q, w, p),
+            z, start, end, self.settings.continuation_rules,
+        )
+        return result.unknowns, result.completed, result.iterations
 
     def solve(self, q, w, p, z0, easy_q=None, follow_load: bool = False, unloaded_w=None,
               cold_guess=None) -> SolveResult:

@@ -1,5 +1,5 @@
 """Following actuator paths: solve a sequence of actuations with warm starts, watch the stability
-indicator, and flag snaps. Also the paper's Table 6 paths and the ``path`` CLI subcommand.
+indicator, and flag snaps (the paper's Table 6 paths are ``description.presets.table6_path``).
 
 Snap detection
 --------------
@@ -21,128 +21,41 @@ Path length
 ds^2 = sum_i (d beta_i^2 + (rho d alpha_i)^2), rho = ``PathSettings.rotation_length`` [m/rad]
 (a rotation is counted as the travel of a point at distance rho from the tube axis). It is known
 before solving and is the ``path_s`` timeline of the Rerun log.
-
-Table 6 conversion (paper -> this project)
-------------------------------------------
-The paper (Pourafzal et al., Sec. 3.3, Table 6) gives for paths 1..4 the end translations D_1e,
-D_2e [mm], the per-sample increments dD_1, dD_2 [mm], the end rotations alpha_1E, alpha_2E [deg]
-and the per-sample increments d alpha_1, d alpha_2 [deg], all from the common start
-q_aI = (alpha_1, alpha_2, beta_1, beta_2) = (0, 0, 0.195 m, 0.115 m).
-
-- D_i is the base position beta_i of this project (the start 195/115 mm equals q_aI's beta, and
-  the stated ranges beta_1 in [165, 225] mm, beta_2 in [105, 135] mm contain every D_e).
-- The translation increments carry the opposite sign: in all four paths dD_i > 0 exactly when
-  D_i decreases towards D_ie (e.g. path 1: D_1 195 -> 165 with dD_1 = +0.2; path 3: D_2 115 -> 130
-  with dD_2 = -0.3). So dD_i is the *insertion* increment and beta_i(k+1) = beta_i(k) - dD_i.
-- Rotations keep their sign (d alpha_i has the sign of alpha_iE - 0 in every path); degrees -> rad.
-- The increments of the four actuators imply different numbers of samples (path 1: 150, 25, 360,
-  300). We read "sampled at rate dq_a" as: every actuator moves by its own increment per sample
-  and stops when it reaches its end value; the path has max_i ceil(|end_i - start_i| / |d_i|)
-  samples after the start, and the last sample is exactly the end point.
-
-Inconsistencies found in the paper's numbers (reported, not "fixed"):
-- The paper says the outer tube's outward length at q_aI is 0.04 m, but Table 5 gives
-  L_2 = 105 + 65 = 170 mm, so l_2 = 170 - 115 = 55 mm. (0.04 m would match Table 2's curved
-  length 50 mm of tube 2.) The inner tube's 0.095 m = 290 - 195 mm is consistent. We use Table 5.
-- Path 4 ends at alpha_1E = -270 deg, outside the stated range alpha_i in [-pi, pi]; it is kept
-  as given (the base rotation is unbounded physically; -270 deg is the same pose as +90 deg).
-- Path 3's dD_1 = 0.6 mm does not divide |175 - 195| = 20 mm (33.3 samples) and path 3/4's rotation
-  increments 0.8 deg do not divide 90 / 270 deg (112.5 / 337.5 samples): the last increment of
-  those actuators is partial.
-- Table 5's row "Shear Modulus (J)" is G (26.3 GPa).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
-import math
-import sys
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
 
-from .loads import Loads
-from .robot import Actuation, Robot
-from .solution import Solution
-
-#: The common start q_aI of the paper's Table 6 paths.
-TABLE6_START = Actuation(alpha=(0.0, 0.0), beta=(0.195, 0.115))
-
-#: Table 6 as printed: path -> (D_1e, D_2e, dD_1, dD_2 [mm], alpha_1E, alpha_2E, d alpha_1, d alpha_2 [deg]).
-TABLE6 = {
-    1: (165.0, 110.0, 0.2, 0.2, 180.0, 45.0, 0.5, 0.15),
-    2: (165.0, 105.0, 0.2, 0.1, 180.0, 0.0, 0.5, 0.0),
-    3: (175.0, 130.0, 0.6, -0.3, 90.0, -90.0, 0.8, -0.8),
-    4: (175.0, 130.0, 0.08, -0.1, -270.0, 90.0, -0.8, 0.4),
-}
-
-
-def table6_actuations(k: int, stride: int = 1) -> list[Actuation]:
-    """Table 6 path ``k`` (1..4) converted to this project's conventions (module docstring).
-
-    Returns the start q_aI followed by every sample up to the end point; ``stride`` keeps every
-    stride-th sample (the start and the end are always kept).
-    """
-    if isinstance(k, bool) or int(k) != k or k not in TABLE6:
-        raise ValueError(f"Table 6 path must be one of 1, 2, 3, 4, got {k!r}")
-    if isinstance(stride, bool) or int(stride) != stride or stride < 1:
-        raise ValueError(f"stride must be an integer >= 1, got {stride!r}")
-    d1e, d2e, dd1, dd2, a1e, a2e, da1, da2 = TABLE6[int(k)]
-    start = TABLE6_START.q
-    end = np.array([math.radians(a1e), math.radians(a2e), d1e * 1e-3, d2e * 1e-3])
-    # Per-sample increments in q = [alpha_1, alpha_2, beta_1, beta_2]; dD is an insertion step.
-    increment = np.array([math.radians(da1), math.radians(da2), -dd1 * 1e-3, -dd2 * 1e-3])
-    delta = end - start
-    samples = 0
-    for j in range(4):
-        if delta[j] == 0.0:
-            continue
-        if increment[j] == 0.0 or np.sign(increment[j]) != np.sign(delta[j]):
-            raise ValueError(f"Table 6 path {k}: increment {j} does not move towards its end value")
-        # round() guards against 30 / 0.2 = 149.99999999999997 in floating point
-        ratio = abs(delta[j] / increment[j])
-        samples = max(samples, math.ceil(round(ratio, 9)))
-    qs = []
-    for n in range(samples + 1):
-        q = start + n * increment
-        # each actuator stops at its end value (the documented reading of Table 6)
-        q = np.where(delta >= 0, np.minimum(q, end), np.maximum(q, end))
-        q = np.where(delta == 0, start, q)
-        qs.append(q)
-    keep = list(range(0, samples + 1, int(stride)))
-    if keep[-1] != samples:
-        keep.append(samples)
-    return [Actuation.from_q(qs[n]) for n in keep]
-
+from ..description.loads import Loads
+from ..description.robot import Actuation, Robot
+from ..description.validation import count, flag, positive, setting, validate_fields
+from ..models.solution import Solution
 
 # --- following a path ---------------------------------------------------------------------
 @dataclass(frozen=True)
 class PathSettings:
     """How ``follow_path`` warm-starts and detects snaps."""
 
-    warm_start: bool = True
+    warm_start: bool = setting(True, flag())
     """Start each solve from the previous converged solution's unknowns (else the model's cold guess)."""
-    jump_threshold: float = 0.5
+    jump_threshold: float = setting(0.5, positive())
     """Smallest max-abs change of the unknowns [1/m] between two steps that can count as a jump."""
-    jump_factor: float = 10.0
+    jump_factor: float = setting(10.0, positive())
     """A jump's rate of change per path length must exceed this many times the recent median rate."""
-    jump_window: int = 10
+    jump_window: int = setting(10, count(1))
     """Number of previous steps whose median rate of change is the reference of ``jump_factor``."""
-    rotation_length: float = 0.01
+    rotation_length: float = setting(0.01, positive())
     """rho [m/rad] of the path-length metric ds^2 = sum(d beta^2 + (rho d alpha)^2)."""
-    stability: bool = True
+    stability: bool = setting(True, flag())
     """Evaluate the shooting Jacobian (stability margin, det sign) at every step."""
 
     def __post_init__(self):
-        for name in ("jump_threshold", "jump_factor", "rotation_length"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        if isinstance(self.jump_window, bool) or int(self.jump_window) != self.jump_window or self.jump_window < 1:
-            raise ValueError(f"jump_window must be an integer >= 1, got {self.jump_window!r}")
+        validate_fields(self)
 
 
 @dataclass
@@ -342,118 +255,3 @@ def follow_path(
         if on_step is not None:
             on_step(step, len(actuations))
     return result
-
-
-# --- command line -------------------------------------------------------------------------
-class TextProgressBar:
-    """A plain text progress bar on a stream (stderr by default), redrawn in place."""
-
-    def __init__(self, total: int, stream=None, width: int = 30, label: str = "path"):
-        self.total, self.width, self.label = int(total), int(width), label
-        self.stream = sys.stderr if stream is None else stream
-        self.start = time.perf_counter()
-
-    def update(self, done: int, note: str = "") -> None:
-        """Redraw (only when the shown percentage changes, a note appears, or at the end)."""
-        percent = int(100 * done / max(self.total, 1))
-        if percent == getattr(self, "_percent", None) and not note and done < self.total:
-            return
-        self._percent = percent
-        filled = int(self.width * done / max(self.total, 1))
-        elapsed = time.perf_counter() - self.start
-        bar = "#" * filled + "." * (self.width - filled)
-        self.stream.write(f"\r{self.label} [{bar}] {done}/{self.total} {elapsed:6.1f} s {note}")
-        if done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
-#: Paths with more steps than this get a progress bar on stderr.
-PROGRESS_MIN_STEPS = 20
-
-
-def _preset_path(name: str, stride: int):
-    if not name.startswith("table6-"):
-        raise ValueError(f"--preset must be table6-1 .. table6-4, got {name!r}")
-    try:
-        k = int(name.split("-", 1)[1])
-    except ValueError:
-        raise ValueError(f"--preset must be table6-1 .. table6-4, got {name!r}") from None
-    from . import presets
-
-    return presets.table5(), table6_actuations(k, stride=stride)
-
-
-def add_path_parser(subparsers) -> argparse.ArgumentParser:
-    """Add the ``path`` subcommand to an argparse subparsers object; returns its parser."""
-    from .cli import _add_load_arguments, add_model_arguments
-    from .rerun_logging import add_rerun_arguments
-
-    parser = subparsers.add_parser(
-        "path",
-        help="follow an actuator path (warm starts, snap detection)",
-        description="Solve a sequence of actuations with warm starts and flag snaps.",
-    )
-    parser.add_argument("--preset", required=True, help="table6-1 .. table6-4 (the paper's Table 6 paths)")
-    parser.add_argument("--stride", type=int, default=1, help="keep every stride-th sample of the path")
-    add_model_arguments(parser)
-    _add_load_arguments(parser)
-    parser.add_argument("--cold", action="store_true", help="do not warm-start (every step from the cold guess)")
-    parser.add_argument("--csv", help="write one row per step to this CSV file")
-    parser.add_argument("--plot", help="write an overview figure (shapes, tip trajectory, solver statistics) to this PNG")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    add_rerun_arguments(parser)
-    parser.set_defaults(run=run_path)
-    return parser
-
-
-def run_path(args) -> int:
-    """Run the ``path`` subcommand; returns the exit code (0 only if every step converged)."""
-    from .cli import PLOT_SUFFIXES, _loads_from, check_output_path, make_model
-    from .rerun_logging import RerunLogger, sink_from_args, wait_for_viewer
-
-    try:
-        robot, actuations = _preset_path(args.preset, args.stride)
-        loads = _loads_from(args)
-        for actuation in actuations:
-            loads.validate_for(robot, actuation)
-        sink = sink_from_args(args)
-        check_output_path("--plot", args.plot, PLOT_SUFFIXES)
-        check_output_path("--csv", args.csv, (".csv",))
-        check_output_path("--rerun", getattr(args, "rerun", None), (".rrd",))
-        model = make_model(args, robot)
-    except (ValueError, ImportError) as error:
-        print(f"ctr-casadi: error: {error}", file=sys.stderr)
-        return 2
-    logger = RerunLogger(robot, sink) if sink is not None else None
-    bar = None
-    if not args.no_progress and len(actuations) > PROGRESS_MIN_STEPS:
-        bar = TextProgressBar(len(actuations), label=args.preset)
-
-    def on_step(step: PathStep, total: int) -> None:
-        if logger is not None:
-            logger.log_step(step)
-        if bar is not None:
-            bar.update(step.index + 1, "snap" if step.snap else "")
-
-    result = follow_path(model, actuations, loads, settings=PathSettings(warm_start=not args.cold), on_step=on_step)
-    if logger is not None:
-        if sink.kind == "serve":
-            wait_for_viewer(logger.server_uri)
-        logger.close()
-    if args.csv:
-        result.write_csv(args.csv)
-    if args.plot:
-        from .figures import plot_path_overview, save_figure
-
-        save_figure(plot_path_overview(result, robot), args.plot)
-    failed = [step.index for step in result.steps if not step.solution.converged]
-    print(
-        f"{args.preset}: {len(result)} steps, model {result.model}, "
-        f"{len(result) - len(failed)} converged, {int(result.iterations.sum())} Newton iterations, "
-        f"snaps at steps {result.snaps if result.snaps else 'none'}"
-    )
-    if failed:
-        print(f"ctr-casadi: error: {len(failed)} steps did not converge (first: {failed[0]})", file=sys.stderr)
-        return 1
-    return 0

@@ -33,8 +33,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .robot import Robot
-from .solution import Solution
+from ..description.robot import Robot
+from ..models.solution import Solution
 
 #: Fixed colour of tube i (RGB), innermost first; repeats after six tubes.
 TUBE_COLORS = (
@@ -99,31 +99,6 @@ class RerunSink:
         if self.web_viewer:
             rr.serve_web_viewer(connect_to=uri, open_browser=False)
         return uri
-
-
-def add_rerun_arguments(parser) -> None:
-    """Add ``--rerun OUT.rrd``, ``--rerun-spawn``, ``--rerun-serve`` (and ``--rerun-grpc-port``)."""
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--rerun", metavar="OUT.rrd", help="save a Rerun recording to this file (open: rerun OUT.rrd)")
-    group.add_argument("--rerun-spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
-    group.add_argument("--rerun-serve", action="store_true", help="serve the recording over gRPC and the web viewer")
-    parser.add_argument("--rerun-grpc-port", type=int, default=None, help="gRPC port for --rerun-serve")
-
-
-def sink_from_args(args) -> RerunSink | None:
-    """The sink chosen by the arguments of ``add_rerun_arguments`` (None: no Rerun output)."""
-    port = getattr(args, "rerun_grpc_port", None)
-    if port is not None and not getattr(args, "rerun_serve", False):
-        raise ValueError("--rerun-grpc-port needs --rerun-serve")
-    if getattr(args, "rerun", None):
-        if not str(args.rerun).endswith(".rrd"):
-            raise ValueError(f"--rerun must name an .rrd file, got {args.rerun!r}")
-        return RerunSink.save(args.rerun)
-    if getattr(args, "rerun_spawn", False):
-        return RerunSink.spawn()
-    if getattr(args, "rerun_serve", False):
-        return RerunSink.serve(grpc_port=port)
-    return None
 
 
 def default_blueprint(robot: Robot) -> rrb.Blueprint:

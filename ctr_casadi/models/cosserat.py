@@ -1,6 +1,6 @@
 """The geometrically exact Cosserat-rod model of externally loaded CTRs (Rucker, Jones & Webster,
-IEEE T-RO 2010), in the Bishop frame of conventions.md. This file holds the physics only; the
-solve is in ``solver.py``.
+IEEE T-RO 2010), in the Bishop frame of docs/conventions.md. This file holds the physics only;
+the solve is ``ctr_casadi.numerics.newton``.
 
 State along s (one column of the graph's state matrix):
     y = [s, p (3), R_B (9, column-major), m (3), theta (n), tau (n)]
@@ -12,7 +12,7 @@ constant precurvature, tubes share the bending curvature u = [ux, uy, 0] of the 
     [ux, uy] = (sum_i EI_i u*_i + (R^T m)_xy) / sum_i EI_i,   u*_i = k_i [-sin th_i, cos th_i]
     th_i' = tau_i,  tau_i' = (EI_i / GJ_i) k_i (ux cos th_i + uy sin th_i)
 
-with n(s) known in closed form (layout.py). Shooting unknowns z = [m_xy(0) / sum EI, tau(0)]
+with n(s) known in closed form (``layout.segments``). Shooting unknowns z = [m_xy(0) / sum EI, tau(0)]
 (all in 1/m); residuals = [(R^T (m - M_tip))_xy / EI_1 at l_1, tau_i(l_i) - (tip moment about
 the tube's axis) / GJ_i]. Tube i's torsion is frozen after its tip, so tau_i(l_i) is read at the
 robot tip.
@@ -22,8 +22,10 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .layout import arc_layout
-from .model import ShapeModel, check_nodes_per_segment, skew
+from ..layout.segments import arc_layout
+from .base import ShapeModel, check_nodes_per_segment
+from .physics import (SegmentParameters, bending_curvature, distal_moment_error, distal_torsion_target, initial_state,
+                      skew, torsion_rate)
 
 
 class CosseratModel(ShapeModel):
@@ -38,36 +40,29 @@ class CosseratModel(ShapeModel):
     # --- physics -------------------------------------------------------------------------
     @property
     def state_size(self) -> int:
-        return 16 + 2 * self.n_tubes
-
-    def _segment_parameter_size(self) -> int:
-        # present-weighted EI (n), curved-weighted precurvature (n), present-weighted EI/GJ (n),
-        # present (n), n(end) (3), force per length (3), end (1)
-        return 4 * self.n_tubes + 7
+        return self.state_layout.size
 
     def _rk4_step_function(self) -> ca.Function:
-        """One RK4 step of length h as a small SX Function (called repeatedly from MX)."""
-        n = self.n_tubes
-        y = ca.SX.sym("y", self.state_size)
-        c = ca.SX.sym("c", self._segment_parameter_size())
+        """One RK4 step of length h as a small SX Function (called repeatedly from MX).
+
+        c = [segment parameters (``SegmentParameters``), n(end) (3), force per length (3), end (1)]."""
+        states, parameters = self.state_layout, SegmentParameters(self.n_tubes)
+        y = ca.SX.sym("y", states.size)
+        c = ca.SX.sym("c", parameters.size + 7)
         h = ca.SX.sym("h")
-        ei, kappa, ratio, present = c[0:n], c[n : 2 * n], c[2 * n : 3 * n], c[3 * n : 4 * n]
-        force_end, per_length, s_end = c[4 * n : 4 * n + 3], c[4 * n + 3 : 4 * n + 6], c[4 * n + 6]
-        ei_sum = ca.sum1(ei)
+        ei, kappa, ratio, present = parameters.split(c)
+        tail = parameters.size
+        force_end, per_length, s_end = c[tail : tail + 3], c[tail + 3 : tail + 6], c[tail + 6]
 
         def rhs(x):
-            s, R, m = x[0], ca.reshape(x[4:13], 3, 3), x[13:16]
-            theta, tau = x[16 : 16 + n], x[16 + n : 16 + 2 * n]
-            m_b = R.T @ m
-            # Bishop-frame bending curvature from the moment balance of the present tubes.
-            ux = (ca.dot(ei * kappa, -ca.sin(theta)) + m_b[0]) / ei_sum
-            uy = (ca.dot(ei * kappa, ca.cos(theta)) + m_b[1]) / ei_sum
-            u = ca.vertcat(ux, uy, 0)
+            s, R, m = x[states.arc_length], states.rotation(x), x[states.moment]
+            theta, tau = x[states.twist_angle], x[states.torsion]
+            u_xy = bending_curvature(ei, kappa, theta, R.T @ m)
             tangent = R[:, 2]
             force = force_end + per_length * (s_end - s)
-            dR = R @ skew(u)
-            dtau = ratio * kappa * (ux * ca.cos(theta) + uy * ca.sin(theta))
-            return ca.vertcat(1, tangent, ca.reshape(dR, 9, 1), -ca.cross(tangent, force), present * tau, dtau)
+            dR = R @ skew(ca.vertcat(u_xy, 0))
+            return states.column(1, tangent, dR, -ca.cross(tangent, force), present * tau,
+                                 torsion_rate(ratio, kappa, theta, u_xy))
 
         k1 = rhs(y)
         k2 = rhs(y + h / 2 * k1)
@@ -83,19 +78,9 @@ class CosseratModel(ShapeModel):
         lay = arc_layout(q, w, p, n, k)
         tubes = lay.tubes
         ei, gj = tubes.bending_stiffness, tubes.torsional_stiffness
-        columns = []
-        for seg in lay.segments:
-            columns.append(
-                ca.vertcat(
-                    *[seg.present[i] * ei[i] for i in range(n)],
-                    *[seg.curved[i] * tubes.precurvature[i] for i in range(n)],
-                    *[seg.present[i] * ei[i] / gj[i] for i in range(n)],
-                    *seg.present,
-                    seg.force_at_end,
-                    seg.force_per_length,
-                    seg.end,
-                )
-            )
+        parameters = SegmentParameters(n)
+        columns = [ca.vertcat(parameters.column(seg, tubes), seg.force_at_end, seg.force_per_length, seg.end)
+                   for seg in lay.segments]
         lengths = ca.vertcat(*[seg.length for seg in lay.segments])
         return ca.Function(
             "cosserat_layout",
@@ -117,20 +102,16 @@ class CosseratModel(ShapeModel):
         tau0 = z[2 : 2 + n]
         ei_total = ca.sum1(ei)
         m0 = ca.vertcat(z[0] * ei_total, z[1] * ei_total, ca.dot(gj, tau0))
-        y0 = ca.vertcat(0, ca.DM.zeros(3), ca.reshape(ca.DM.eye(3), 9, 1), m0, alpha + beta * tau0, tau0)
-        columns = [y0]
-        y = y0
+        y = initial_state(self.state_layout, alpha, beta, tau0, m0)
+        columns = [y]
         for j in range(seg_par.shape[1]):
-            h = seg_len[j] / self.steps_per_segment
-            ys = steps(y, seg_par[:, j], h)
+            ys = steps(y, seg_par[:, j], seg_len[j] / self.steps_per_segment)
             columns.append(ys)
             y = ys[:, -1]
         states = ca.horzcat(*columns)
-        R_tip = ca.reshape(y[4:13], 3, 3)
-        moment_error = R_tip.T @ (y[13:16] - tip_moment)
-        tau_tip = y[16 + n : 16 + 2 * n]
-        # Only the robot tip carries a moment; its axial part loads the innermost tube.
-        tau_target = ca.vertcat((R_tip.T @ tip_moment)[2] / gj[0], ca.DM.zeros(n - 1))
-        residual = ca.vertcat(moment_error[0:2] / ei[0], tau_tip - tau_target)
+        R_tip = self.state_layout.rotation(y)
+        moment_error = distal_moment_error(R_tip, y[self.state_layout.moment], tip_moment)
+        tau_target = distal_torsion_target(R_tip, tip_moment, gj, n)
+        residual = ca.vertcat(moment_error[0:2] / ei[0], y[self.state_layout.torsion] - tau_target)
         return self._graph_function(z, q, w, p, residual, states)
 

@@ -22,8 +22,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
-from .robot import Robot
-from .solution import Solution
+from ..description.robot import Robot
+from ..models.solution import Solution
 
 #: Line colours of overlaid models (first = first solution).
 MODEL_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")

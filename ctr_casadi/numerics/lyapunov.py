@@ -19,7 +19,7 @@ that reaches ``max_iter`` or produces a non-finite value returns ``converged=Fal
 ``Solution.residual_norm`` is the max-abs of the full residual [tau_L - tau_w, P - xi(P)].
 
 Use it to put the paper's loop beside Newton (iterations, time, result); the default solver of
-every model stays Newton with the exact Jacobian (solver.py).
+every model stays Newton with the exact Jacobian (newton.py).
 """
 
 from __future__ import annotations
@@ -28,62 +28,52 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .solver import SolveResult
+from ..description.validation import count, number, optional, positive, setting, validate_fields
+from .newton import SolveResult
 
 
 @dataclass(frozen=True)
 class LyapunovSettings:
     """Settings of the paper's internal loop."""
 
-    torsion_tolerance: float = 0.1
+    torsion_tolerance: float = setting(0.1, positive())
     """Stop when ||tau_L - tau_w||_2 is below this [1/m] (the paper's criterion is 0.1)."""
-    position_tolerance: float | None = 1e-6
+    position_tolerance: float | None = setting(1e-6, optional(positive()))
     """Also require the fixed point of the fed-back corners, max|P - xi(P)| below this [m], to stop.
     None stops on torsion alone, exactly as the paper states its criterion; that can report
     convergence while P is far from its fixed point (measured: a tip 14 cm off on a Table 2 case)."""
-    jacobian_period: int = 25
+    jacobian_period: int = setting(25, count(1))
     """Recompute the torsional Jacobian T every this many iterations (the paper's 25)."""
-    gain: float = 1.0
+    gain: float = setting(1.0, number(0.0, 2.0, low_open=True, high_open=True))
     """Lambda = gain / sigma_max(T)^2; 0 < gain < 2 keeps the explicit step stable for fixed T."""
-    max_iter: int = 2000
+    max_iter: int = setting(2000, count(1))
     """Iterations (graph evaluations) allowed before giving up (converged=False)."""
 
     def __post_init__(self):
-        if not (self.torsion_tolerance > 0 and np.isfinite(self.torsion_tolerance)):
-            raise ValueError(f"torsion_tolerance must be a positive finite number, got {self.torsion_tolerance}")
-        if self.position_tolerance is not None and not (
-            self.position_tolerance > 0 and np.isfinite(self.position_tolerance)
-        ):
-            raise ValueError(f"position_tolerance must be None or a positive finite number, got {self.position_tolerance}")
-        for name in ("jacobian_period", "max_iter"):
-            value = getattr(self, name)
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if not (0 < self.gain < 2):
-            raise ValueError(f"gain must be in (0, 2), got {self.gain}")
+        validate_fields(self)
 
 
 class LyapunovSolver:
-    """Theorem-2 loop on a ``PCSModel(formulation="paper")``; ``solve`` returns a SolveResult."""
+    """Theorem-2 loop on residual(z, q, w, p) = [tau_L - tau_w (n), P - xi(P)] with z = [tau_0, P]
+    (``PCSModel(formulation="paper")``); ``solve`` returns a SolveResult."""
 
-    def __init__(self, model, settings: LyapunovSettings | None = None):
-        if getattr(model, "formulation", None) != "paper":
-            raise ValueError('LyapunovSolver needs a PCSModel with formulation="paper"')
-        self.model = model
+    def __init__(self, residual_function, jacobian_function, n_tubes: int, settings: LyapunovSettings | None = None):
+        """``jacobian_function(z, q, w, p)`` = d residual / d z; ``n_tubes`` torsions lead z."""
+        self.n_tubes = int(n_tubes)
         self.settings = settings or LyapunovSettings()
-        self.residual_function = model.residual_function
-        self.jacobian_function = model.shooting_jacobian_function
+        self.residual_function = residual_function
+        self.jacobian_function = jacobian_function
 
     def torsional_jacobian(self, z, q, w, p) -> np.ndarray:
         """T (eq. 34) at z = [tau_0, P]: Schur complement of the residual Jacobian's P block."""
-        n = self.model.n_tubes
+        n = self.n_tubes
         jac = np.asarray(self.jacobian_function(z, q, w, p))
         # residual = [chi - tau_w, P - xi]: d/dtau_0 = [dchi/dtau, -dxi/dtau], d/dP = [dchi/dP, I - dxi/dP]
         return jac[:n, :n] - jac[:n, n:] @ np.linalg.solve(jac[n:, n:], jac[n:, :n])
 
     def solve(self, q, w, p, z0) -> SolveResult:
         s = self.settings
-        n = self.model.n_tubes
+        n = self.n_tubes
         q, w, p, z = (np.asarray(v, dtype=float).ravel() for v in (q, w, p, z0))
         T = step_gain = None
         for iteration in range(s.max_iter + 1):

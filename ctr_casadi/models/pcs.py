@@ -1,8 +1,9 @@
 """The piecewise-constant-strain (piecewise helix) CTR model of Pourafzal, Talebi & Rabenorosoa
-(the seed paper, §2), in the Bishop frame of conventions.md. Physics only; solves are in
-``solver.py`` (Newton, the default) and ``lyapunov.py`` (the paper's internal loop, Theorem 2).
+(the seed paper, §2), in the Bishop frame of docs/conventions.md. Physics only; solves are
+``numerics.newton`` (Newton, the default) and ``numerics.lyapunov`` (the paper's internal loop,
+Theorem 2).
 
-The exposed robot is cut at its transition points (``layout.arc_layout``: tube tips, starts of
+The exposed robot is cut at its transition points (``layout.segments``: tube tips, starts of
 curvature and point-force locations, so point loads sit on corners); every section (segment) is
 cut into ``pieces_per_section`` equal pieces. On a piece the bending strain u = [ux, uy, 0] is
 constant, so the piece is an exact circular arc of the Bishop frame (rotation about an in-plane
@@ -28,7 +29,7 @@ corners (n_j = n at the piece midpoint). Still a chain of exact arcs; error O(h^
 Two formulations of the same discrete equations (``formulation=``):
 
 * ``"shooting"`` (default): unknowns z = [m_xy(0) / sum EI, tau(0), m_z(0) / sum EI] (n + 3, all
-  in 1/m): the first n + 2 as in cosserat.py, plus the base moment about the insertion axis; the
+  in 1/m): the first n + 2 as in ``cosserat.py``, plus the base moment about the insertion axis; the
   moment is carried corner to corner; residuals are the distal conditions
   [(R^T (m - M_tip))_xy / EI_1, tau_i(l_i) - (tip moment about the axis) / GJ_i,
   (R^T (m - M_tip))_z / EI_1] at the tip.
@@ -55,48 +56,15 @@ import time
 import casadi as ca
 import numpy as np
 
-from .layout import arc_layout
-from .model import ShapeModel, check_nodes_per_segment, skew
+from ..layout.segments import arc_layout
+from ..numerics.lyapunov import LyapunovSettings, LyapunovSolver
+from .base import ShapeModel, check_nodes_per_segment
+from .pcc import PCCModel
+from .physics import (SegmentParameters, arc_piece, bending_curvature, distal_moment_error, distal_torsion_target,
+                      initial_state, torsion_rate)
 
 FORMULATIONS = ("shooting", "paper")
 SOLVERS = ("newton", "lyapunov")
-
-#: Below this value of phi^2 (phi = |u| h, the bending angle of a piece) the sinc function uses
-#: its Taylor series; the remainder of the series there is < 3e-18, and the exact branch at the
-#: threshold has no cancellation (1 - cos is written as 2 sin^2).
-_SINC_TAYLOR_BELOW = 1e-2
-
-
-def sinc_of_square(x2):
-    """sin(x) / x as a function of x^2 (SX/MX/float): exact, NaN-free at x = 0, derivatives too.
-
-    The exact branch never sees x2 = 0 (its argument is replaced by 1 there), so algorithmic
-    derivatives of the unused branch stay finite and ``if_else`` does not mix a NaN in.
-    """
-    small = x2 < _SINC_TAYLOR_BELOW
-    safe = ca.if_else(small, 1.0, x2)
-    x = ca.sqrt(safe)
-    exact = ca.sin(x) / x
-    taylor = 1 - x2 / 6 * (1 - x2 / 20 * (1 - x2 / 42 * (1 - x2 / 72)))
-    return ca.if_else(small, taylor, exact)
-
-
-def arc_piece(u_xy, h):
-    """Exact constant-curvature piece of the Bishop frame: (rotation, displacement) in the frame
-    of its proximal corner, for bending strain [ux, uy, 0] over length h.
-
-    R = I + a [v]x + b [v]x^2 with v = u h, a = sinc(phi), b = (1 - cos phi)/phi^2 = sinc(phi/2)^2/2;
-    d = h a e3 + h^2 b [uy, -ux, 0]  (integral of R(s) e3 over the piece).
-    """
-    ux, uy = u_xy[0], u_xy[1]
-    phi2 = (ux * ux + uy * uy) * h * h
-    a = sinc_of_square(phi2)
-    b = 0.5 * sinc_of_square(phi2 / 4) ** 2
-    v = ca.vertcat(ux * h, uy * h, 0)
-    vx = skew(v)
-    rotation = ca.SX.eye(3) + a * vx + b * (vx @ vx)
-    displacement = ca.vertcat(h * h * b * uy, -h * h * b * ux, h * a)
-    return rotation, displacement
 
 
 class PCSModel(ShapeModel):
@@ -113,7 +81,7 @@ class PCSModel(ShapeModel):
         Unknowns [m_xy(0)/sum EI, tau(0)] with the moment carried, or the paper's [tau(0), P]
         with the corner positions fed back (module docstring).
     solver : "newton" (default) or "lyapunov"
-        Default solver of ``solve``; "lyapunov" (the paper's Theorem-2 loop, lyapunov.py) needs
+        Default solver of ``solve``; "lyapunov" (the paper's Theorem-2 loop, ``numerics.lyapunov``) needs
         formulation="paper". ``solve(..., solver=...)`` overrides it per call.
     lyapunov_settings : LyapunovSettings or None
     point_force_slots, settings : as in every ShapeModel.
@@ -138,10 +106,8 @@ class PCSModel(ShapeModel):
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         self._check_solver_name(solver, formulation)
-        from .lyapunov import LyapunovSettings
-
         if lyapunov_settings is not None and not isinstance(lyapunov_settings, LyapunovSettings):
-            raise ValueError("lyapunov_settings must be a ctr_casadi.lyapunov.LyapunovSettings or None")
+            raise ValueError("lyapunov_settings must be a ctr_casadi.numerics.LyapunovSettings or None")
         self.pieces_per_section = int(pieces_per_section)
         self.order = int(order)
         self.formulation = formulation
@@ -164,7 +130,7 @@ class PCSModel(ShapeModel):
     # --- sizes ---------------------------------------------------------------------------
     @property
     def state_size(self) -> int:
-        return 16 + 2 * self.n_tubes
+        return self.state_layout.size
 
     @property
     def n_segments(self) -> int:
@@ -175,29 +141,23 @@ class PCSModel(ShapeModel):
         """Corners beyond the base (one per piece): the columns of ``corner_positions``."""
         return self.n_segments * self.pieces_per_section
 
-    def _segment_parameter_size(self) -> int:
-        # present-weighted EI (n), curved-weighted precurvature (n), present-weighted EI/GJ (n),
-        # present (n)
-        return 4 * self.n_tubes
-
     # --- physics -------------------------------------------------------------------------
-    def _piece_function(self, fed_back: bool, rigid: bool = False) -> ca.Function:
+    def _piece_function(self, fed_back: bool) -> ca.Function:
         """One piece (corner j -> corner j+1) as a small SX Function.
 
-        Inputs: y (state at the proximal corner), c (segment parameters), h (piece length),
-        n (internal force on the piece, lumped loads), a (only if ``fed_back``: the moment about
-        the base origin of the loads beyond the proximal corner, M_tip + sum P_k x f_k, so that
-        eq. 6 reads m(r) = a - r x n). ``rigid`` (PCC): no moment, no torsion.
+        Inputs: y (state at the proximal corner), c (segment parameters, ``SegmentParameters``),
+        h (piece length), n (internal force on the piece, lumped loads), a (only if ``fed_back``:
+        the moment about the base origin of the loads beyond the proximal corner,
+        M_tip + sum P_k x f_k, so that eq. 6 reads m(r) = a - r x n).
         """
-        nt = self.n_tubes
-        y = ca.SX.sym("y", self.state_size)
-        c = ca.SX.sym("c", self._segment_parameter_size())
+        states = self.state_layout
+        y = ca.SX.sym("y", states.size)
+        c = ca.SX.sym("c", SegmentParameters(self.n_tubes).size)
         h = ca.SX.sym("h")
         force = ca.SX.sym("n", 3)
-        ei, kappa, ratio, present = c[0:nt], c[nt : 2 * nt], c[2 * nt : 3 * nt], c[3 * nt : 4 * nt]
-        ei_sum = ca.sum1(ei)
-        s, position, R = y[0], y[1:4], ca.reshape(y[4:13], 3, 3)
-        theta, tau = y[16 : 16 + nt], y[16 + nt : 16 + 2 * nt]
+        ei, kappa, ratio, present = SegmentParameters(self.n_tubes).split(c)
+        s, position, R = y[states.arc_length], y[states.position], states.rotation(y)
+        theta, tau = y[states.twist_angle], y[states.torsion]
         inputs, names = [y, c, h, force], ["y", "c", "h", "n"]
         if fed_back:
             about_origin = ca.SX.sym("a", 3)
@@ -205,42 +165,23 @@ class PCSModel(ShapeModel):
             names.append("a")
             moment = about_origin - ca.cross(position, force)  # eq. 6 with the fed-back corners
         else:
-            moment = y[13:16]
-        if rigid:
-            moment = ca.SX.zeros(3)
+            moment = y[states.moment]
 
-        def bending(theta_at, R_at, m_at):
-            m_b = R_at.T @ m_at
-            ux = (ca.dot(ei * kappa, -ca.sin(theta_at)) + m_b[0]) / ei_sum
-            uy = (ca.dot(ei * kappa, ca.cos(theta_at)) + m_b[1]) / ei_sum
-            return ca.vertcat(ux, uy)
-
-        def torsion_rate(theta_at, u_at):
-            return ratio * kappa * (u_at[0] * ca.cos(theta_at) + u_at[1] * ca.sin(theta_at))
-
-        u0 = bending(theta, R, moment)
+        u0 = bending_curvature(ei, kappa, theta, R.T @ moment)
         if self.order == 1:
-            u_piece, theta_rate, tau_rate = u0, present * tau, torsion_rate(theta, u0)
+            u_piece, theta_rate, tau_rate = u0, present * tau, torsion_rate(ratio, kappa, theta, u0)
         else:
             # Predict the midpoint: half a piece along the proximal arc, half an Euler step.
             R_half, d_half = arc_piece(u0, h / 2)
             theta_mid = theta + h / 2 * present * tau
-            tau_mid = tau + h / 2 * torsion_rate(theta, u0)
+            tau_mid = tau + h / 2 * torsion_rate(ratio, kappa, theta, u0)
             m_mid = moment - ca.cross(R @ d_half, force)
-            u_piece = bending(theta_mid, R @ R_half, m_mid)
-            theta_rate, tau_rate = present * tau_mid, torsion_rate(theta_mid, u_piece)
-        if rigid:
-            theta_rate, tau_rate = ca.SX.zeros(nt), ca.SX.zeros(nt)
+            u_piece = bending_curvature(ei, kappa, theta_mid, (R @ R_half).T @ m_mid)
+            theta_rate, tau_rate = present * tau_mid, torsion_rate(ratio, kappa, theta_mid, u_piece)
         R_piece, d_piece = arc_piece(u_piece, h)
         step = R @ d_piece
-        y_next = ca.vertcat(
-            s + h,
-            position + step,
-            ca.reshape(R @ R_piece, 9, 1),
-            moment - ca.cross(step, force),
-            theta + h * theta_rate,
-            tau + h * tau_rate,
-        )
+        y_next = states.column(s + h, position + step, R @ R_piece, moment - ca.cross(step, force),
+                               theta + h * theta_rate, tau + h * tau_rate)
         return ca.Function(self.name + "_piece", inputs, [y_next], names, ["y_next"], {"cse": True})
 
     def _layout_function(self) -> ca.Function:
@@ -251,19 +192,13 @@ class PCSModel(ShapeModel):
         lay = arc_layout(q, w, p, n, k)
         tubes = lay.tubes
         ei, gj = tubes.bending_stiffness, tubes.torsional_stiffness
+        parameters = SegmentParameters(n)
         columns, piece_forces = [], []
         # Where in a piece its distributed load is lumped (eq. 38): order 1 puts all of it on the
         # distal corner (n = n(proximal corner)), order 2 half on each corner (n = n(midpoint)).
         offset = 0.0 if self.order == 1 else 0.5
         for seg in lay.segments:
-            columns.append(
-                ca.vertcat(
-                    *[seg.present[i] * ei[i] for i in range(n)],
-                    *[seg.curved[i] * tubes.precurvature[i] for i in range(n)],
-                    *[seg.present[i] * ei[i] / gj[i] for i in range(n)],
-                    *seg.present,
-                )
-            )
+            columns.append(parameters.column(seg, tubes))
             h = seg.length / N
             for piece in range(N):
                 s_ref = seg.start + (piece + offset) * h
@@ -285,69 +220,63 @@ class PCSModel(ShapeModel):
             return self.n_tubes + 3
         return self.n_tubes + 3 * self.n_corners
 
+    def _moments_about_origin(self, corners, piece_forces, tip_moment):
+        """Paper formulation: the moment about the base origin of every load beyond each piece's
+        proximal corner, M_tip + sum_{k >= j} P_k x f_k, with the lumped corner forces
+        f_k = n_k - n_{k+1} (n past the tip is zero): suffix sums, one column per piece."""
+        about, running = [], tip_moment
+        for j in reversed(range(self.n_corners)):
+            n_next = piece_forces[:, j + 1] if j + 1 < self.n_corners else ca.MX.zeros(3)
+            running = running + ca.cross(corners[:, j], piece_forces[:, j] - n_next)
+            about.append(running)
+        return ca.horzcat(*reversed(about))
+
     def _build_graph(self) -> ca.Function:
-        n, N = self.n_tubes, self.pieces_per_section
+        n, N, states = self.n_tubes, self.pieces_per_section, self.state_layout
         fed_back = self.formulation == "paper"
         pieces = self._piece_function(fed_back).mapaccum(self.name + "_section", N)
-        layout = self._layout_function()
         z, q, w, p = self._mx_inputs(self._n_graph_unknowns())
-        seg_par, seg_len, ei, gj, tip_moment, piece_forces = layout(q, w, p)
+        seg_par, seg_len, ei, gj, tip_moment, piece_forces = self._layout_function()(q, w, p)
         alpha, beta = q[0:n], q[n : 2 * n]
         if fed_back:
             tau0 = z[0:n]
-            corners_in = ca.reshape(z[n:], 3, self.n_corners)
-            # Lumped corner forces f_k = n_k - n_{k+1} (n past the tip is zero), then the moment
-            # about the origin of everything beyond each piece's proximal corner (suffix sums).
-            about = []
-            running = tip_moment
-            for j in reversed(range(self.n_corners)):
-                n_next = piece_forces[:, j + 1] if j + 1 < self.n_corners else ca.MX.zeros(3)
-                running = running + ca.cross(corners_in[:, j], piece_forces[:, j] - n_next)
-                about.append(running)
-            about = ca.horzcat(*reversed(about))
+            about = self._moments_about_origin(ca.reshape(z[n:], 3, self.n_corners), piece_forces, tip_moment)
             m0 = about[:, 0]  # eq. 6 at s = 0 (r = 0)
         else:
             tau0 = z[2 : 2 + n]
-            ei_total = ca.sum1(ei)
-            m0 = ca.vertcat(z[0], z[1], z[2 + n]) * ei_total
-        y0 = ca.vertcat(0, ca.DM.zeros(3), ca.reshape(ca.DM.eye(3), 9, 1), m0, alpha + beta * tau0, tau0)
-        columns = [y0]
-        y = y0
+            m0 = ca.vertcat(z[0], z[1], z[2 + n]) * ca.sum1(ei)
+        y = initial_state(states, alpha, beta, tau0, m0)
+        columns = [y]
         for j in range(seg_par.shape[1]):
-            h = seg_len[j] / N
             cols = slice(j * N, (j + 1) * N)
-            args = [y, seg_par[:, j], h, piece_forces[:, cols]]
+            args = [y, seg_par[:, j], seg_len[j] / N, piece_forces[:, cols]]
             if fed_back:
                 args.append(about[:, cols])
             ys = pieces(*args)
             columns.append(ys)
             y = ys[:, -1]
-        states = ca.horzcat(*columns)
-        corners_out = states[1:4, 1:]
-        R_tip = ca.reshape(y[4:13], 3, 3)
-        tau_tip = y[16 + n : 16 + 2 * n]
-        # Only the robot tip carries a moment; its axial part loads the innermost tube.
-        tau_target = ca.vertcat((R_tip.T @ tip_moment)[2] / gj[0], ca.DM.zeros(n - 1))
+        states_out = ca.horzcat(*columns)
+        corners_out = states_out[states.position, 1:]
+        R_tip = states.rotation(y)
+        tau_tip = y[states.torsion]
+        tau_target = distal_torsion_target(R_tip, tip_moment, gj, n)
         if fed_back:
             residual = ca.vertcat(tau_tip - tau_target, z[n:] - ca.reshape(corners_out, 3 * self.n_corners, 1))
         else:
-            moment_error = R_tip.T @ (y[13:16] - tip_moment)
+            moment_error = distal_moment_error(R_tip, y[states.moment], tip_moment)
             residual = ca.vertcat(moment_error[0:2] / ei[0], tau_tip - tau_target, moment_error[2] / ei[0])
         extras = {
             "corner_positions": corners_out,
             "distal_torsion": tau_tip,
             "distal_torsion_target": tau_target,
         }
-        return self._graph_function(z, q, w, p, residual, states, extras)
-
+        return self._graph_function(z, q, w, p, residual, states_out, extras)
 
     # --- guesses and solves --------------------------------------------------------------
     @property
     def guess_model(self):
         """The PCC model with the same corners: the paper's initial guess for P (§3.2)."""
         if self._guess_model is None:
-            from .pcc import PCCModel
-
             self._guess_model = PCCModel(
                 self.robot, pieces_per_section=self.pieces_per_section, point_force_slots=self.point_force_slots
             )
@@ -362,13 +291,12 @@ class PCSModel(ShapeModel):
 
     @property
     def lyapunov_solver(self):
-        """The paper's internal loop (lyapunov.py) on this model's graph."""
+        """The paper's internal loop (``numerics.lyapunov``) on this model's graph."""
         if self.formulation != "paper":
             raise ValueError('the Lyapunov loop needs formulation="paper"')
         if self._lyapunov is None:
-            from .lyapunov import LyapunovSolver
-
-            self._lyapunov = LyapunovSolver(self, self.lyapunov_settings)
+            self._lyapunov = LyapunovSolver(self.residual_function, self.shooting_jacobian_function, self.n_tubes,
+                                            self.lyapunov_settings)
         return self._lyapunov
 
     def solve(self, actuation, loads=None, guess=None, robot=None, solver: str | None = None):

@@ -17,57 +17,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .loads import LoadVectorLayout
-from .robot import TUBE_PARAMETERS
-
-
-@dataclass(frozen=True)
-class SymbolicTubes:
-    """Per-tube symbolic quantities unpacked from the design vector ``p`` (lists over tubes)."""
-
-    inner_diameter: list
-    outer_diameter: list
-    straight_length: list
-    curved_length: list
-    precurvature: list
-    youngs_modulus: list
-    shear_modulus: list
-    density: list
-
-    @staticmethod
-    def from_design_vector(p, n_tubes: int) -> "SymbolicTubes":
-        width = len(TUBE_PARAMETERS)
-        columns = {
-            name: [p[width * i + k] for i in range(n_tubes)] for k, name in enumerate(TUBE_PARAMETERS)
-        }
-        return SymbolicTubes(**columns)
-
-    @property
-    def n_tubes(self) -> int:
-        return len(self.outer_diameter)
-
-    @property
-    def second_moment(self) -> list:
-        return [ca.pi * (od**4 - idi**4) / 64 for od, idi in zip(self.outer_diameter, self.inner_diameter)]
-
-    @property
-    def bending_stiffness(self) -> list:
-        return [e * i for e, i in zip(self.youngs_modulus, self.second_moment)]
-
-    @property
-    def torsional_stiffness(self) -> list:
-        return [g * 2 * i for g, i in zip(self.shear_modulus, self.second_moment)]
-
-    @property
-    def mass_per_length(self) -> list:
-        return [
-            rho * ca.pi * (od**2 - idi**2) / 4
-            for rho, od, idi in zip(self.density, self.outer_diameter, self.inner_diameter)
-        ]
-
-    @property
-    def length(self) -> list:
-        return [ls + lc for ls, lc in zip(self.straight_length, self.curved_length)]
+from .vectors import DesignVector, LoadVector, SymbolicTubes
 
 
 def sorted_network(values: list) -> list:
@@ -125,14 +75,12 @@ class ArcLayout:
 
 def arc_layout(q, w, p, n_tubes: int, point_force_slots: int) -> ArcLayout:
     """Cut the exposed robot at its transition points (all symbolic in q, w, p: SX or MX)."""
-    tubes = SymbolicTubes.from_design_vector(p, n_tubes)
+    tubes = DesignVector(n_tubes).split(p)
     alpha = [q[i] for i in range(n_tubes)]
     beta = [q[n_tubes + i] for i in range(n_tubes)]
     tips = [L - b for L, b in zip(tubes.length, beta)]
     curve_starts = [ls - b for ls, b in zip(tubes.straight_length, beta)]
-    tip_forces, tip_moment, point_s, point_f, distributed, gravity = LoadVectorLayout(
-        n_tubes, point_force_slots
-    ).split(w)
+    tip_forces, tip_moment, point_s, point_f, distributed, gravity = LoadVector(n_tubes, point_force_slots).split(w)
     point_list = [point_s[k] for k in range(point_force_slots)]
     points = sorted_network([ca.fmax(c, 0) for c in curve_starts] + tips + point_list)
     # The innermost tip is the largest point for valid actuation; the sort keeps it last.

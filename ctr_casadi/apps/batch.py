@@ -15,10 +15,10 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .codegen import CodegenSettings, GeneratedModel, solve_functions
-from .loads import Loads
-from .model import ShapeModel
-from .robot import Actuation
+from ..codegen import CodegenSettings, GeneratedModel, solve_functions
+from ..description.loads import Loads
+from ..models.base import ShapeModel
+from ..description.robot import Actuation
 
 
 @dataclass

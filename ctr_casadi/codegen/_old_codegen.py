@@ -47,10 +47,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .loads import Loads
-from .model import ShapeModel
-from .robot import TUBE_PARAMETERS, Actuation, Robot
-from .solution import Solution
+from ..description.loads import Loads
+from ..description.robot import TUBE_PARAMETERS, Actuation, Robot
+from ..models.base import ShapeModel
+from ..models.solution import Solution
 
 #: Environment variable that overrides the C compiler flags (a shell-quoted string).
 CFLAGS_ENV = "CTR_CASADI_CFLAGS"
@@ -160,18 +160,7 @@ def _finite_flag(*values):
 
 
 def graph_wrapper(model: ShapeModel, derivative_directions: int, residual_only: bool = False) -> ca.Function:
-    """``model.graph`` (or its residual alone) called from a Function whose derivatives are built
-    ``derivative_directions`` directions at a time (CasADi option ``max_num_dir``)."""
-    graph = model.graph
-    args = [ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(graph.n_in())]
-    outputs = graph.call(args)
-    names = graph.name_out()
-    if residual_only:
-        outputs, names = outputs[:1], names[:1]
-    return ca.Function(
-        model.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs, graph.name_in(), names,
-        {"max_num_dir": int(derivative_directions)},
-    )
+    return model.graph_with_directions(derivative_directions, residual_only)
 
 
 def _rootfinder(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
@@ -222,7 +211,7 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
         largest = ca.mmax(ca.fabs(residual)) if residual.numel() else ca.MX(0)
         norm = ca.if_else(finite, largest, ca.inf)
         converged = ca.logic_and(norm <= settings.tolerance, finite)
-        backbone = model._unpack_states(outputs["states"])["backbone"]
+        backbone = outputs["states"][model.state_layout.position, :]
         return ([z, outputs["tip_position"], outputs["tip_rotation"], backbone, outputs["states"]]
                 + [outputs[k] for k in extras] + [norm, converged])
 
@@ -448,14 +437,14 @@ def _specialized(function: ca.Function, design: np.ndarray) -> ca.Function:
 
 def generated_functions(model: ShapeModel, settings: CodegenSettings) -> list[ca.Function]:
     """Every Function that goes into the library, named as in C (before the library prefix)."""
-    from .jacobians import tip_jacobian_function
+    from ..analysis.jacobians import tip_jacobian_function
 
     return list(generated_function_roles(model, settings).values())
 
 
 def generated_function_roles(model: ShapeModel, settings: CodegenSettings) -> dict[str, ca.Function]:
     """Role ("solve", "solve_tip", ["jacobians"], ["warm_step"]) -> Function of the library."""
-    from .jacobians import tip_jacobian_function
+    from ..analysis.jacobians import tip_jacobian_function
 
     solves = solve_functions(model, settings)
     functions = {"solve": solves["solve"], "solve_tip": solves["solve_tip"]}

@@ -1,0 +1,2 @@
+"""What users build on the models: following actuator paths, batches of solves, Rerun recordings
+and matplotlib figures."""

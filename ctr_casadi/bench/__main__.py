@@ -1,0 +1,5 @@
+"""``python -m ctr_casadi.bench``: run the benchmark."""
+
+from . import main
+
+main()
