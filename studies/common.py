@@ -105,7 +105,7 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def tip_error_percent(solution: cc.Solution, reference: cc.Solution) -> float:
-    """J_e (paper eq. 37) in % of the exposed length l_1 (conventions.md)."""
+    """J_e (paper eq. 37) in % of the exposed length l_1 (docs/conventions.md)."""
     return 100.0 * reference.tip_error(solution) if reference.arc_length.size else float("nan")
 
 
@@ -114,7 +114,7 @@ def random_table2_configurations(count: int, seed: int = 0) -> list[cc.Actuation
 
     The paper does not give its 50 configurations: alpha_i uniform in [-pi, pi], and the
     exposed lengths l_i = L_i - beta_i uniform in l_1 in [90, 160] mm, l_2 in [60, 110] mm,
-    l_3 in [30, 70] mm, redrawn until the ordering rules of conventions.md hold (beta ordering,
+    l_3 in [30, 70] mm, redrawn until the ordering rules of docs/conventions.md hold (beta ordering,
     tip ordering, beta >= 0).
     """
     robot = cc.presets.table2()

@@ -81,7 +81,7 @@ def model_cases(settings: BenchSettings):
     if settings.include_cosserat:
         cases.append(("Cosserat, 40 steps", lambda r: CosseratModel(r, steps_per_segment=40)))
         cases.append(("Cosserat, 40 steps, 0 slots", lambda r: CosseratModel(r, steps_per_segment=40, point_force_slots=0)))
-        # RK4 is 4th order: 12 steps per segment already meet the 1 um tip accuracy here
+        # RK4 is 4th order: 12 steps per segment already reach 1 um tip accuracy here
         # (0.5 um against 160 steps on the demo configuration) at 0.3x the cost of 40.
         cases.append(("Cosserat, 12 steps, 0 slots", lambda r: CosseratModel(r, steps_per_segment=12, point_force_slots=0)))
     return cases

@@ -153,7 +153,7 @@ class Robot:
 
 @dataclass(frozen=True)
 class Actuation:
-    """Base rotations and translations of the tubes (conventions.md).
+    """Base rotations and translations of the tubes (docs/conventions.md).
 
     The base of tube i is at s = -beta_i; its tip at l_i = L_i - beta_i.
     """
@@ -183,7 +183,7 @@ class Actuation:
         return Actuation(tuple(q[:n]), tuple(q[n:]))
 
     def validate_for(self, robot: Robot) -> None:
-        """Raise ``ValueError`` unless this actuation is valid for ``robot`` (conventions.md)."""
+        """Raise ``ValueError`` unless this actuation is valid for ``robot`` (docs/conventions.md)."""
         n = robot.n_tubes
         if len(self.alpha) != n:
             raise ValueError(f"alpha must have length {n} (one per tube), got {len(self.alpha)}")

@@ -4,7 +4,7 @@
  * each step solves the shape (warm-started from the previous step), reads the exact actuation
  * Jacobian J (6 x 6: tip position and rotation vector vs alpha, beta), and takes a damped
  * least-squares step on the position rows,  dq = W J^T (J W J^T + lambda^2 I)^-1 e,  with the
- * error e limited to MAX_STEP. The actuation rules of conventions.md (beta non-increasing from
+ * error e limited to MAX_STEP. The actuation rules of docs/conventions.md (beta non-increasing from
  * the innermost tube out and >= 0; tips l_i = L_i - beta_i non-increasing and > 0) enter as an
  * active set: a rule the step would break becomes an equality row of the least squares, so the
  * step slides along it. A step that still breaks a rule, or whose solve does not converge, is
@@ -37,7 +37,7 @@
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, ctr_robot_design, z, J, C)
 #endif
 
-/* conventions.md actuation rules; returns 0 if valid, else prints the broken rule. */
+/* docs/conventions.md actuation rules; returns 0 if valid, else prints the broken rule. */
 static int check_actuation(const double *q, int verbose) {
   const double *beta = q + NT;
   double tip[NT];
