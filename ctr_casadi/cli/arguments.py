@@ -5,8 +5,10 @@ that ``main`` prints as one line."""
 from __future__ import annotations
 
 import argparse
+import difflib
 import math
 import os
+import sys
 
 from ..apps.rerun_logging import RerunSink
 from ..description import presets
@@ -21,10 +23,43 @@ PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse that reports a usage error as one line (no usage dump)."""
+    """argparse that reports a usage error as one line (no usage dump), takes no abbreviated
+    options, and names a misspelled option with a suggestion before it complains about anything
+    else (a typo in ``--alpha`` would otherwise surface as "--alpha is required")."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         raise ValueError(message)
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else list(args)
+        if not self._subparsers:  # a parser with subcommands hands the options on to them
+            self._check_option_names(args)
+        return super().parse_known_args(args, namespace)
+
+    def _check_option_names(self, args) -> None:
+        known = [option for option in self._option_string_actions if option.startswith("--")]
+        for token in args:
+            if token == "--":
+                return
+            if not token.startswith("-") or _is_number(token):
+                continue
+            option = token.split("=", 1)[0]
+            if option not in self._option_string_actions:
+                close = difflib.get_close_matches(option, known, n=1, cutoff=0.6)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                raise ValueError(f"unrecognized option {option}{hint}")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def finite_float(text: str) -> float:

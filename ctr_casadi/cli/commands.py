@@ -113,16 +113,21 @@ def run_path(args) -> int:
         if sink.kind == "serve":
             wait_for_viewer(logger.server_uri)
         logger.close()
+    written = [args.rerun] if getattr(args, "rerun", None) else []
     if args.csv:
         result.write_csv(args.csv)
+        written.append(args.csv)
     if args.plot:
         save_figure(plot_path_overview(result, robot), args.plot)
+        written.append(args.plot)
     failed = [step.index for step in result.steps if not step.solution.converged]
     print(
         f"{args.preset}: {len(result)} steps, model {result.model}, "
         f"{len(result) - len(failed)} converged, {int(result.iterations.sum())} Newton iterations, "
         f"snaps at steps {result.snaps if result.snaps else 'none'}"
     )
+    for path in written:
+        print(f"  wrote {path}")
     if failed:
         print(f"ctr-casadi: error: {len(failed)} steps did not converge (first: {failed[0]})", file=sys.stderr)
         return 1

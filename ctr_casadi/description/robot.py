@@ -8,6 +8,7 @@ violation is a ``ValueError`` that names the field and the rule it breaks.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -18,6 +19,22 @@ from .validation import real, vector
 #: Two arc lengths closer than this [m] count as equal in the ordering rules of the actuation
 #: (coincident tips are valid; 0.155 - 0.1 and 0.135 - 0.08 differ by round-off only).
 LENGTH_TOLERANCE = 1e-12
+
+#: Above these a tube's value is almost surely in the wrong unit (mm for m, GPa for Pa): the tube
+#: is still built, with one ``ImplausibleValueWarning`` that names the unit expected.
+PLAUSIBLE_DIAMETER = 10e-3
+PLAUSIBLE_LENGTH = 2.0
+PLAUSIBLE_MODULUS = (1e6, 1e13)
+
+
+class ImplausibleValueWarning(UserWarning):
+    """A value that is valid but probably given in the wrong unit."""
+
+
+def mm(length: float) -> str:
+    """A length [m] as text in millimetres, the unit a user thinks in for tube dimensions."""
+    return f"{length * 1e3:.6g} mm"
+
 
 #: Design parameters of one tube, in the order they appear in a model's design vector ``p``.
 TUBE_PARAMETERS = (
@@ -57,24 +74,44 @@ class Tube:
         for name in TUBE_PARAMETERS:
             object.__setattr__(self, name, real(name, getattr(self, name)))
         if self.outer_diameter <= 0:
-            raise ValueError(f"outer_diameter must be > 0, got {self.outer_diameter}")
+            raise ValueError(f"outer_diameter must be > 0, got {mm(self.outer_diameter)}")
         if self.inner_diameter < 0:
-            raise ValueError(f"inner_diameter must be >= 0, got {self.inner_diameter}")
+            raise ValueError(f"inner_diameter must be >= 0, got {mm(self.inner_diameter)}")
         if self.inner_diameter >= self.outer_diameter:
             raise ValueError(
-                f"inner_diameter must be < outer_diameter, got ID={self.inner_diameter} "
-                f">= OD={self.outer_diameter}"
+                f"inner_diameter must be < outer_diameter, got ID = {mm(self.inner_diameter)} "
+                f">= OD = {mm(self.outer_diameter)}"
             )
         for name in ("straight_length", "curved_length"):
             if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+                raise ValueError(f"{name} must be >= 0, got {mm(getattr(self, name))}")
         if self.length <= 0:
             raise ValueError("straight_length + curved_length must be > 0 (a tube of zero length)")
+        self._warn_if_implausible()
         for name in ("youngs_modulus", "shear_modulus"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.density < 0:
             raise ValueError(f"density must be >= 0, got {self.density}")
+
+    def _warn_if_implausible(self) -> None:
+        for name in ("inner_diameter", "outer_diameter"):
+            value = getattr(self, name)
+            if value > PLAUSIBLE_DIAMETER:
+                warnings.warn(f"{name} = {value:g} m ({mm(value)}) is implausible for a concentric tube "
+                              f"(over {mm(PLAUSIBLE_DIAMETER)}): diameters are in metres",
+                              ImplausibleValueWarning, stacklevel=4)
+        for name in ("straight_length", "curved_length"):
+            value = getattr(self, name)
+            if value > PLAUSIBLE_LENGTH:
+                warnings.warn(f"{name} = {value:g} m is implausible for a concentric tube (over "
+                              f"{PLAUSIBLE_LENGTH:g} m): lengths are in metres", ImplausibleValueWarning, stacklevel=4)
+        low, high = PLAUSIBLE_MODULUS
+        for name in ("youngs_modulus", "shear_modulus"):
+            value = getattr(self, name)
+            if value > 0 and not low <= value <= high:
+                warnings.warn(f"{name} = {value:g} Pa is implausible (outside {low:g}..{high:g} Pa): moduli are "
+                              f"in Pa (NiTi: E = 70e9)", ImplausibleValueWarning, stacklevel=4)
 
     @property
     def length(self) -> float:
@@ -165,7 +202,12 @@ class Actuation:
 
     def __post_init__(self):
         alpha = vector("alpha", self.alpha)
-        beta = vector("beta", self.beta, len(alpha))
+        beta = vector("beta", self.beta)
+        if len(alpha) != len(beta):
+            # Without the robot, the shorter vector is the likelier one to be missing an entry.
+            short, length = ("beta", len(alpha)) if len(beta) < len(alpha) else ("alpha", len(beta))
+            raise ValueError(f"alpha and beta need one entry per tube each, got {len(alpha)} alpha and "
+                             f"{len(beta)} beta values ({short} must have length {length})")
         object.__setattr__(self, "alpha", alpha)
         object.__setattr__(self, "beta", beta)
 
@@ -192,24 +234,26 @@ class Actuation:
         b = self.beta
         for k in range(n):
             if b[k] < 0:
-                raise ValueError(f"beta must be >= 0, got beta[{k}] = {b[k]}")
+                raise ValueError(f"beta must be >= 0, got beta[{k}] = {mm(b[k])} (the base of a tube is behind the base plate)")
         for k in range(n - 1):
             if b[k] < b[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(
                     f"beta must be non-increasing from the innermost tube out "
-                    f"(beta[{k}] >= beta[{k + 1}]), got {b[k]} < {b[k + 1]}"
+                    f"(beta[{k}] >= beta[{k + 1}]), got {mm(b[k])} < {mm(b[k + 1])}"
                 )
         tips = self.tip_arc_lengths(robot)
-        if tips[-1] <= 0:
-            raise ValueError(
-                f"the outermost tube's tip must lie beyond the base plate: "
-                f"L - beta = {tips[-1]} must be > 0"
-            )
+        for k in range(n):
+            if tips[k] <= 0 and (k == n - 1 or tips[k] < tips[k + 1] - LENGTH_TOLERANCE):
+                outermost = "the outermost tube's tip" if k == n - 1 else f"tube {k}'s tip"
+                raise ValueError(
+                    f"{outermost} must lie beyond the base plate: it is {mm(-tips[k])} behind it "
+                    f"(l = L - beta = {mm(robot.tubes[k].length)} - {mm(b[k])})"
+                )
         for k in range(n - 1):
             if tips[k] < tips[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(
-                    f"tube tips must be non-increasing from the innermost tube out: "
-                    f"L[{k}] - beta[{k}] = {tips[k]} < L[{k + 1}] - beta[{k + 1}] = {tips[k + 1]}"
+                    f"tube tips must be non-increasing from the innermost tube out: tube {k}'s tip "
+                    f"(l = L - beta = {mm(tips[k])}) lies behind tube {k + 1}'s ({mm(tips[k + 1])})"
                 )
 
     def tip_arc_lengths(self, robot: Robot) -> np.ndarray:
