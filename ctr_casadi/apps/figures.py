@@ -20,6 +20,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the "3d" projection)
 
 from ..description.robot import Robot
@@ -32,10 +33,27 @@ _MM = 1e3  # figures are drawn in millimetres
 
 
 def new_figure(width: float = 7.0, height: float = 5.0) -> Figure:
-    """A Figure on the Agg canvas (renders without a display)."""
-    fig = Figure(figsize=(width, height))
+    """A Figure on the Agg canvas (renders without a display), with constrained layout so that
+    labels, legends and titles never overlap or get clipped."""
+    fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def wrap_title(text: str, width: int = 110) -> str:
+    """A long title broken into lines of at most ``width`` characters."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) if text else text
+
+
+def tidy_ticks(ax, integer_y: bool = False) -> None:
+    """At most five ticks per axis (3-D tick labels otherwise run together); integer y ticks
+    where counts are plotted."""
+    for axis in (ax.xaxis, ax.yaxis) + ((ax.zaxis,) if hasattr(ax, "zaxis") else ()):
+        axis.set_major_locator(MaxNLocator(5))
+    if integer_y:
+        ax.yaxis.set_major_locator(MaxNLocator(5, integer=True))
 
 
 def save_figure(fig: Figure, path, dpi: int = 120) -> Path:
@@ -43,7 +61,7 @@ def save_figure(fig: Figure, path, dpi: int = 120) -> Path:
     path = Path(path)
     if path.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise ValueError(f"figure path must end in .png, .pdf or .svg, got {str(path)!r}")
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    fig.savefig(path, dpi=dpi)
     return path
 
 
@@ -56,7 +74,8 @@ def set_equal_3d(ax, points: np.ndarray) -> None:
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
     ax.set_zlim(centre[2] - half, centre[2] + half)
-    ax.set_box_aspect((1, 1, 1))
+    # zoom < 1 keeps the z label inside the panel (beside another panel it would overlap)
+    ax.set_box_aspect((1, 1, 1), zoom=0.82)
 
 
 def _tube_segments(solution: Solution, robot: Robot | None):
@@ -91,14 +110,17 @@ def plot_backbones(
     projection: str = "3d",
     ax=None,
     title: str | None = None,
+    legend: bool = True,
 ) -> Figure:
     """Backbones of ``solutions`` overlaid, in mm, with equal axis scaling; written to ``path``
     if given (``save_figure``). Returns the figure.
 
     With ``robot`` each tube's exposed part is drawn thicker the further out the tube is. With
-    ``reference`` (drawn in black) every solution's tip gets a sphere (``projection="3d"``) or a
-    circle (``"xz"``, ``"yz"``, ``"xy"``) of radius = its tip distance to the reference, and the
-    legend gives J_e = distance / l_1 in % (paper eq. 37).
+    ``reference`` (drawn on top as a black dashed line, so it shows even where a model lies on
+    it) every solution's tip gets a sphere (``projection="3d"``) or a circle (``"xz"``, ``"yz"``,
+    ``"xy"``) of radius = its tip distance to the reference, and the legend gives
+    J_e = distance / l_1 in % (paper eq. 37). ``legend=False`` leaves the legend to the caller
+    (``plot_backbone_views`` draws one for all panels).
     """
     if isinstance(solutions, Solution):
         solutions = [solutions]
@@ -113,40 +135,65 @@ def plot_backbones(
         raise ValueError(f"labels must have one entry per solution ({len(solutions)}), got {len(labels)}")
     axes_of = _PROJECTIONS[projection]
     if ax is None:
-        fig = new_figure(6.5, 6.0)
+        fig = new_figure(7.5, 6.0)
         ax = fig.add_subplot(projection="3d") if axes_of is None else fig.add_subplot()
     fig = ax.figure
-    drawn = [(sol, label, MODEL_COLORS[k % len(MODEL_COLORS)]) for k, (sol, label) in enumerate(zip(solutions, labels))]
-    if reference is not None:
-        drawn = [(reference, f"{reference.model} (reference)", "black")] + drawn
     everything = []
-    for sol, label, color in drawn:
-        for i, points in _tube_segments(sol, robot):
-            pts = points * _MM
-            everything.append(pts)
-            kwargs = dict(color=color, linewidth=1.2 + 1.3 * i, label=label if i == 0 else None)
-            if axes_of is None:
-                ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], **kwargs)
-            else:
-                ax.plot(pts[:, axes_of[0]], pts[:, axes_of[1]], **kwargs)
-        tip = sol.tip_position * _MM
-        if reference is not None and sol is not reference:
-            error = float(np.linalg.norm(sol.tip_position - reference.tip_position)) * _MM
-            exposed = float(reference.arc_length[-1]) * _MM
-            label_error = f"J_e = {100 * error / exposed:.2f} % ({error:.2f} mm)"
-            if axes_of is None:
-                _sphere(ax, tip, error, color)
-                ax.scatter(*tip, color=color, s=12, label=label_error)
-            else:
-                circle = Circle(
-                    (tip[axes_of[0]], tip[axes_of[1]]), error, fill=False, color=color, linewidth=0.8)
-                ax.add_patch(circle)
-                ax.scatter(tip[axes_of[0]], tip[axes_of[1]], color=color, s=12, label=label_error)
-            everything.append(np.vstack([tip - error, tip + error]))
-    everything = np.vstack(everything)
+    for k, (sol, label) in enumerate(zip(solutions, labels)):
+        color = MODEL_COLORS[k % len(MODEL_COLORS)]
+        everything += _draw_backbone(ax, sol, robot, axes_of, label, color, width=1.8, style="-", alpha=0.8, zorder=2)
+        if reference is not None:
+            everything.append(_draw_tip_error(ax, sol, reference, axes_of, color))
+    if reference is not None:
+        everything += _draw_backbone(ax, reference, robot, axes_of, f"{reference.model} (reference)", "black",
+                                     width=1.1, style=(0, (4, 2)), alpha=1.0, zorder=4)
+    _finish_axes(ax, np.vstack(everything), axes_of)
+    if legend:
+        if axes_of is None:
+            fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=7)
+        else:
+            ax.legend(fontsize=7, loc="best")
+    if title:
+        ax.set_title(wrap_title(title, 60), fontsize=9)
+    if path is not None:
+        save_figure(fig, path)
+    return fig
+
+
+def _draw_backbone(ax, sol, robot, axes_of, label, color, *, width, style, alpha, zorder) -> list:
+    """Draw each tube of one solution (thicker further out); returns the points drawn [mm]."""
+    drawn = []
+    for i, points in _tube_segments(sol, robot):
+        pts = points * _MM
+        drawn.append(pts)
+        kwargs = dict(color=color, linewidth=width + 0.9 * i, linestyle=style, alpha=alpha, zorder=zorder,
+                      label=label if i == 0 else None)
+        if axes_of is None:
+            ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], **kwargs)
+        else:
+            ax.plot(pts[:, axes_of[0]], pts[:, axes_of[1]], **kwargs)
+    return drawn
+
+
+def _draw_tip_error(ax, sol, reference, axes_of, color) -> np.ndarray:
+    """The sphere/circle of radius = tip distance to the reference; returns its bounding points."""
+    tip = sol.tip_position * _MM
+    error = float(np.linalg.norm(sol.tip_position - reference.tip_position)) * _MM
+    exposed = float(reference.arc_length[-1]) * _MM
+    label = f"{sol.model}: J_e = {100 * error / exposed:.2f} % ({error:.2f} mm)"
+    if axes_of is None:
+        _sphere(ax, tip, error, color)
+        ax.scatter(*tip, color=color, s=14, label=label, zorder=5)
+    else:
+        ax.add_patch(Circle((tip[axes_of[0]], tip[axes_of[1]]), error, fill=False, color=color, linewidth=0.8))
+        ax.scatter(tip[axes_of[0]], tip[axes_of[1]], color=color, s=14, label=label, zorder=5)
+    return np.vstack([tip - error, tip + error])
+
+
+def _finish_axes(ax, points, axes_of) -> None:
     names = "xyz"
     if axes_of is None:
-        set_equal_3d(ax, everything)
+        set_equal_3d(ax, points)
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
         ax.set_zlabel("z [mm]")
@@ -155,12 +202,8 @@ def plot_backbones(
         ax.set_xlabel(f"{names[axes_of[0]]} [mm]")
         ax.set_ylabel(f"{names[axes_of[1]]} [mm]")
         ax.grid(True, linewidth=0.3)
-    ax.legend(fontsize=7, loc="upper left")
-    if title:
-        ax.set_title(title, fontsize=9)
-    if path is not None:
-        save_figure(fig, path)
-    return fig
+    tidy_ticks(ax)
+    ax.tick_params(labelsize=7)
 
 
 def plot_backbone_views(
@@ -173,13 +216,17 @@ def plot_backbone_views(
     title: str | None = None,
 ) -> Figure:
     """``plot_backbones`` in three panels (3-D, x-z and y-z), so that a strongly bent robot that
-    looks straight from one side shows its shape; written to ``path`` if given."""
-    fig = new_figure(15.0, 5.2)
+    looks straight from one side shows its shape, with one legend below them; written to
+    ``path`` if given."""
+    fig = new_figure(15.0, 6.0)
     for k, projection in enumerate(("3d", "xz", "yz")):
         ax = fig.add_subplot(1, 3, k + 1, projection="3d" if projection == "3d" else None)
-        plot_backbones(solutions, robot=robot, labels=labels, reference=reference, projection=projection, ax=ax)
+        plot_backbones(solutions, robot=robot, labels=labels, reference=reference, projection=projection, ax=ax,
+                       legend=False)
+    handles, names = fig.axes[1].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncols=min(len(names), 4), fontsize=8)
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(wrap_title(title), fontsize=10)
     if path is not None:
         save_figure(fig, path)
     return fig
@@ -219,8 +266,10 @@ def plot_tip_trajectory(result, robot: Robot | None = None, *, ax=None, shapes: 
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
     ax.set_zlabel("z [mm]")
+    tidy_ticks(ax)
+    ax.tick_params(labelsize=7)
     ax.legend(fontsize=7, loc="upper left")
-    ax.set_title(title or f"tip trajectory ({result.model}, {len(result)} steps)", fontsize=9)
+    ax.set_title(wrap_title(title or f"tip trajectory ({result.model}, {len(result)} steps)", 60), fontsize=9)
     return fig
 
 
@@ -241,6 +290,8 @@ def plot_path_statistics(result, *, fig: Figure | None = None, axes=None, title:
         (result.solve_times * 1e3, "solve time [ms]", False),
         (result.stability_margins, "stability margin\n(min singular value)", True),
     )
+    axes[0].yaxis.set_major_locator(MaxNLocator(5, integer=True))  # iterations are counts
+    axes[-1].xaxis.set_major_locator(MaxNLocator(8, integer=True))  # so are steps
     for ax, (values, label, log) in zip(axes, panels):
         ax.plot(steps, values, color="#1f77b4", linewidth=0.9, marker=".", markersize=2)
         if (~converged).any():
@@ -248,7 +299,10 @@ def plot_path_statistics(result, *, fig: Figure | None = None, axes=None, title:
                     label="not converged")
         for k in result.snaps:
             ax.axvline(k, color="red", linewidth=0.8, alpha=0.7)
-        if log and np.any(np.asarray(values) > 0):
+        positive = np.asarray(values, dtype=float)
+        positive = positive[np.isfinite(positive) & (positive > 0)]
+        # a log axis only where the values span decades (else its tick labels read 9x10^-1)
+        if log and positive.size and positive.max() > 20 * positive.min():
             ax.set_yscale("log")
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
