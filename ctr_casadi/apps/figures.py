@@ -61,7 +61,7 @@ def save_figure(fig: Figure, path, dpi: int = 120) -> Path:
     path = Path(path)
     if path.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise ValueError(f"figure path must end in .png, .pdf or .svg, got {str(path)!r}")
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")  # legends placed beside an axes stay in
     return path
 
 
@@ -149,8 +149,8 @@ def plot_backbones(
                                      width=1.1, style=(0, (4, 2)), alpha=1.0, zorder=4)
     _finish_axes(ax, np.vstack(everything), axes_of)
     if legend:
-        if axes_of is None:
-            fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=7)
+        if axes_of is None:  # beside the 3-D box, which a legend inside would cover
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.05, 1.0))
         else:
             ax.legend(fontsize=7, loc="best")
     if title:
@@ -180,7 +180,7 @@ def _draw_tip_error(ax, sol, reference, axes_of, color) -> np.ndarray:
     tip = sol.tip_position * _MM
     error = float(np.linalg.norm(sol.tip_position - reference.tip_position)) * _MM
     exposed = float(reference.arc_length[-1]) * _MM
-    label = f"{sol.model}: J_e = {100 * error / exposed:.2f} % ({error:.2f} mm)"
+    label = f"J_e = {100 * error / exposed:.2f} % ({error:.2f} mm)"
     if axes_of is None:
         _sphere(ax, tip, error, color)
         ax.scatter(*tip, color=color, s=14, label=label, zorder=5)
