@@ -11,7 +11,7 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings, _build_hash, solve_functions
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
 
 
