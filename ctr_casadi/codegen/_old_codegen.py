@@ -37,8 +37,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shlex
-import shutil
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -51,103 +49,7 @@ from ..description.loads import Loads
 from ..description.robot import TUBE_PARAMETERS, Actuation, Robot
 from ..models.base import ShapeModel
 from ..models.solution import Solution
-
-#: Environment variable that overrides the C compiler flags (a shell-quoted string).
-CFLAGS_ENV = "CTR_CASADI_CFLAGS"
-#: Environment variable that overrides the C compiler (default ``gcc``, then ``cc``).
-CC_ENV = "CTR_CASADI_CC"
-#: Environment variable that overrides the default build folder.
-BUILD_DIR_ENV = "CTR_CASADI_BUILD_DIR"
-DEFAULT_CFLAGS = ("-O3", "-fPIC", "-shared")
-
-
-@dataclass(frozen=True)
-class CodegenSettings:
-    """How the generated solve iterates and how the library is compiled."""
-
-    tolerance: float = 1e-9
-    """Max-abs residual [1/m] below which fast_newton stops and the result counts as converged."""
-    max_iter: int = 30
-    """Newton iterations allowed in the generated solve (fast_newton's own default is 1000)."""
-    specialize: bool = False
-    """Embed the model robot's design vector as constants (no ``p`` input)."""
-    with_jacobians: bool = True
-    """Also generate ``<name>_jacobians`` (tip-pose Jacobian and compliance)."""
-    cflags: tuple[str, ...] | None = None
-    """Compiler flags; None means ``$CTR_CASADI_CFLAGS`` if set, else ``-O3 -fPIC -shared``."""
-    compiler: str | None = None
-    """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
-    load_continuation_stages: int = 32
-    """If the first fast_newton solve fails, solve again from the guess with the forces ramped in
-    over this many stages (0: no fallback). Only failed solves pay for it."""
-    cold_start_load_number: float = 1.0
-    """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
-    (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and
-    the load ramp runs instead (direct Newton from zero can converge to another, unstable branch).
-    Only with ``load_continuation_stages`` > 0; ``inf`` disables it."""
-    chord_iterations: int = 0
-    """If > 0, try a chord Newton first (the Jacobian at the guess only, then this many
-    residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
-    for warm starts (one Jacobian instead of one per iteration); the result then agrees with the
-    Python solve to the tolerance, not to rounding. 0 (default): fast_newton only."""
-    tip_jacobian_directions: int = 2
-    """The same for the generated tip Jacobians (``<name>_jacobians``), which differentiate in
-    2n + 6 + n_z directions: all at once makes the largest part of the C file."""
-    warm_chord_iterations: int = 6
-    """Chord steps per stage of ``<name>_warm_step`` (the controller step that carries the
-    shooting Jacobian, see ``warm_step_function``)."""
-    warm_broyden: bool = True
-    """In ``<name>_warm_step``, improve the chord matrix by Broyden's ("good", inverse form)
-    secant update after every chord step, and carry the updated matrix to the next call."""
-    with_warm_step: bool = True
-    """Also generate ``<name>_warm_step``."""
-    derivative_directions: int = 2
-    """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
-    generated for this many directions at once and called repeatedly. Measured on the Cosserat
-    graph (MX + mapaccum): 2 gives ~3x smaller C and a faster Jacobian than all directions at once."""
-
-    def __post_init__(self):
-        if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
-            raise ValueError(f"tolerance must be a positive finite number, got {self.tolerance}")
-        if not self.cold_start_load_number >= 0:
-            raise ValueError(f"cold_start_load_number must be >= 0, got {self.cold_start_load_number!r}")
-        if int(self.max_iter) != self.max_iter or self.max_iter < 1:
-            raise ValueError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
-        if int(self.load_continuation_stages) != self.load_continuation_stages or self.load_continuation_stages < 0:
-            raise ValueError(f"load_continuation_stages must be an integer >= 0, got {self.load_continuation_stages!r}")
-        if int(self.chord_iterations) != self.chord_iterations or self.chord_iterations < 0:
-            raise ValueError(f"chord_iterations must be an integer >= 0, got {self.chord_iterations!r}")
-        if int(self.warm_chord_iterations) != self.warm_chord_iterations or self.warm_chord_iterations < 0:
-            raise ValueError(f"warm_chord_iterations must be an integer >= 0, got {self.warm_chord_iterations!r}")
-        for name in ("derivative_directions", "tip_jacobian_directions"):
-            value = getattr(self, name)
-            if int(value) != value or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-
-    def resolved_cflags(self) -> tuple[str, ...]:
-        if self.cflags is not None:
-            return tuple(self.cflags)
-        env = os.environ.get(CFLAGS_ENV)
-        return tuple(shlex.split(env)) if env else DEFAULT_CFLAGS
-
-    def resolved_compiler(self) -> str:
-        if self.compiler:
-            return self.compiler
-        env = os.environ.get(CC_ENV)
-        if env:
-            return env
-        for candidate in ("gcc", "cc"):
-            if shutil.which(candidate):
-                return candidate
-        raise RuntimeError(f"no C compiler found (tried gcc, cc); set ${CC_ENV}")
-
-
-def default_build_dir() -> Path:
-    """``$CTR_CASADI_BUILD_DIR`` if set, else ``ctr_casadi_build/`` in the working directory
-    (git-ignored in this repository)."""
-    env = os.environ.get(BUILD_DIR_ENV)
-    return Path(env) if env else Path.cwd() / "ctr_casadi_build"
-
+from .settings import CodegenSettings, default_build_dir
 
 # --- the Functions that get generated ---------------------------------------------------------
 def _finite_flag(*values):

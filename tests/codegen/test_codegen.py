@@ -156,6 +156,23 @@ def test_bad_arguments(model, build_dir):
         cc.codegen.generate(model, out_dir=build_dir, tolerence=1e-9)
 
 
+@pytest.mark.parametrize("field, value", [
+    ("tolerance", "x"), ("tolerance", 0.0), ("max_iter", None), ("max_iter", 2.5), ("specialize", "no"),
+    ("cflags", "-O2 -fPIC"), ("cflags", ("-O2", 3)), ("compiler", ""), ("cold_start_load_number", float("nan")),
+    ("load_continuation_stages", -1), ("derivative_directions", 0), ("warm_broyden", 1),
+])
+def test_settings_name_the_bad_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        CodegenSettings(**{field: value})
+
+
+def test_settings_normalize_their_fields():
+    settings = CodegenSettings(cflags=["-O2", "-fPIC", "-shared"], max_iter=30.0, cold_start_load_number=float("inf"))
+    assert settings.cflags == ("-O2", "-fPIC", "-shared") and settings.resolved_cflags() == settings.cflags
+    assert settings == CodegenSettings(cflags=("-O2", "-fPIC", "-shared"), cold_start_load_number=float("inf"))
+    assert hash(settings)  # the whole settings are the cache key of the generated Functions
+
+
 def test_c_controller_reaches_target(model, tmp_path):
     loads = cc.presets.table3_loads()
     target = model.solve(cc.Actuation(alpha=(0.3, 1.0, 1.6), beta=(0.105, 0.075, 0.065)), loads)

@@ -1,0 +1,102 @@
+"""How a library is generated and built: ``CodegenSettings`` (iteration, fallbacks, which
+Functions, compiler), the environment variables that override the compiler and its flags, and
+the default build folder.
+
+Every field carries its rule (``ctr_casadi.description.validation.setting``), so a bad value
+fails here, naming the field, before any graph is built or any compiler runs. The settings are
+frozen and hashable: the whole object is the cache key of the generated Functions.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..description.validation import count, flag, number, optional, positive, setting, text, validate_fields, words
+
+#: Environment variable that overrides the C compiler flags (a shell-quoted string).
+CFLAGS_ENV = "CTR_CASADI_CFLAGS"
+#: Environment variable that overrides the C compiler (default ``gcc``, then ``cc``).
+CC_ENV = "CTR_CASADI_CC"
+#: Environment variable that overrides the default build folder.
+BUILD_DIR_ENV = "CTR_CASADI_BUILD_DIR"
+DEFAULT_CFLAGS = ("-O3", "-fPIC", "-shared")
+
+
+@dataclass(frozen=True)
+class CodegenSettings:
+    """How the generated solve iterates and how the library is compiled."""
+
+    tolerance: float = setting(1e-9, positive())
+    """Max-abs residual [1/m] below which fast_newton stops and the result counts as converged."""
+    max_iter: int = setting(30, count(1))
+    """Newton iterations allowed in the generated solve (fast_newton's own default is 1000)."""
+    specialize: bool = setting(False, flag())
+    """Embed the model robot's design vector as constants (no ``p`` input)."""
+    with_jacobians: bool = setting(True, flag())
+    """Also generate ``<name>_jacobians`` (tip-pose Jacobian and compliance)."""
+    cflags: tuple[str, ...] | None = setting(None, optional(words()))
+    """Compiler flags (a sequence of strings); None means ``$CTR_CASADI_CFLAGS`` if set, else
+    ``-O3 -fPIC -shared``."""
+    compiler: str | None = setting(None, optional(text()))
+    """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
+    load_continuation_stages: int = setting(32, count(0))
+    """If the first fast_newton solve fails, solve again from the guess with the forces ramped in
+    over this many stages (0: no fallback). Only failed solves pay for it."""
+    cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
+    """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
+    (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and
+    the load ramp runs instead (direct Newton from zero can converge to another, unstable branch).
+    Only with ``load_continuation_stages`` > 0; ``inf`` disables it."""
+    chord_iterations: int = setting(0, count(0))
+    """If > 0, try a chord Newton first (the Jacobian at the guess only, then this many
+    residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
+    for warm starts (one Jacobian instead of one per iteration); the result then agrees with the
+    Python solve to the tolerance, not to rounding. 0 (default): fast_newton only."""
+    tip_jacobian_directions: int = setting(2, count(1))
+    """``derivative_directions`` of the generated tip Jacobians (``<name>_jacobians``), which
+    differentiate in 2n + 6 + n_z directions: all at once makes the largest part of the C file."""
+    warm_chord_iterations: int = setting(6, count(0))
+    """Chord steps per stage of ``<name>_warm_step`` (the controller step that carries the
+    shooting Jacobian, see ``warm_step_function``)."""
+    warm_broyden: bool = setting(True, flag())
+    """In ``<name>_warm_step``, improve the chord matrix by Broyden's ("good", inverse form)
+    secant update after every chord step, and carry the updated matrix to the next call."""
+    with_warm_step: bool = setting(True, flag())
+    """Also generate ``<name>_warm_step``."""
+    derivative_directions: int = setting(2, count(1))
+    """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
+    generated for this many directions at once and called repeatedly. Measured on the Cosserat
+    graph (MX + mapaccum): 2 gives ~3x smaller C and a faster Jacobian than all directions at once."""
+
+    def __post_init__(self):
+        validate_fields(self)
+
+    def resolved_cflags(self) -> tuple[str, ...]:
+        """``cflags``, else ``$CTR_CASADI_CFLAGS`` (shell-split), else ``DEFAULT_CFLAGS``."""
+        if self.cflags is not None:
+            return self.cflags
+        env = os.environ.get(CFLAGS_ENV)
+        return tuple(shlex.split(env)) if env else DEFAULT_CFLAGS
+
+    def resolved_compiler(self) -> str:
+        """``compiler``, else ``$CTR_CASADI_CC``, else the first of gcc and cc on the PATH."""
+        if self.compiler:
+            return self.compiler
+        env = os.environ.get(CC_ENV)
+        if env:
+            return env
+        for candidate in ("gcc", "cc"):
+            if shutil.which(candidate):
+                return candidate
+        raise RuntimeError(f"no C compiler found (tried gcc, cc); set ${CC_ENV}")
+
+
+def default_build_dir() -> Path:
+    """``$CTR_CASADI_BUILD_DIR`` if set, else ``ctr_casadi_build/`` in the working directory
+    (git-ignored in this repository)."""
+    env = os.environ.get(BUILD_DIR_ENV)
+    return Path(env) if env else Path.cwd() / "ctr_casadi_build"
