@@ -1,4 +1,5 @@
 """Generated C (temporary single module, being split)."""
 from ._old_codegen import *  # noqa
-from ._old_codegen import (CodegenSettings, GeneratedModel, _build_hash, _rootfinder, default_build_dir, generate,
-                           generated_function_roles, solve_functions, warm_step_function)
+from ._old_codegen import (WARM_STEP_OUTPUTS, CodegenSettings, GeneratedModel, _build_hash, default_build_dir, generate,
+                           generated_function_roles, generated_functions, rootfinder, solve_functions,
+                           warm_step_function)

@@ -331,11 +331,9 @@ def test_fallback_flag_is_residual_and_branch_test(model, stages):
     # stage-0 root). The stages are recomputed with the same fast_newton Function (same iterates).
     settings = CodegenSettings(load_continuation_stages=stages)
     solve = solve_functions(model, settings)["solve"]
-    rootfinder = cc.codegen._rootfinder(model, settings)
+    rootfinder = cc.codegen.rootfinder(model, settings)
     loads = cc.presets.table3_loads()
-    keep = np.ones(model.load_size)
-    start = 3 * model.n_tubes + 3
-    keep[start : start + 4 * model.point_force_slots : 4] = 0.0
+    keep = model.load_layout.force_mask()  # forces scale with the stage, slot positions s do not
     actuations = ACTUATIONS + [cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
                                             beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
     fallbacks = 0

@@ -1,0 +1,142 @@
+"""The controller step that carries the shooting Jacobian from call to call: ``<name>_warm_step``.
+
+A controller on a smooth path solves a nearby problem at every tick. Re-using the previous
+call's Jacobian J (d residual / d z) costs one LU/QR and one residual evaluation per chord step
+instead of a Jacobian per Newton iteration; the step falls back to a fresh Jacobian, then to the
+full generated solve, only when the cheaper stage misses the tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import casadi as ca
+
+from ..models.base import ShapeModel
+from .settings import CodegenSettings
+from .solve import (design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature,
+                    solve_functions)
+
+WARM_STEP_OUTPUTS = ("z", "tip_position", "tip_rotation", "jacobian", "residual_norm", "chord_steps", "stage",
+                     "converged")
+
+
+def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = None) -> ca.Function:
+    """``<model>_warm_step(q, w, [p,] z0, J0) -> (z, tip_position, tip_rotation, jacobian,
+    residual_norm, chord_steps, stage, converged)``: a controller step that carries the shooting
+    Jacobian (d residual / d z, n_z x n_z) from one call to the next (cached on the model).
+
+    Three stages, each run only if the one before missed the tolerance (short-circuiting
+    ``Function.conditional``):
+
+    0. chord Newton with the given J0: z_{k+1} = z_k - J0^-1 r(z_k), up to
+       ``settings.warm_chord_iterations`` steps, stopping at the first z_k with
+       max|r(z_k)| <= tolerance (one LU/QR of J0, then one residual evaluation per step). The
+       first step is the implicit-function predictor z0 - J0^-1 dr/dq dq to first order, without
+       forming dr/dq. ``jacobian`` returns J0 unchanged.
+    1. the exact Jacobian at z0, then the same chord steps from z0 with it; ``jacobian``
+       returns that fresh Jacobian.
+    2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
+       the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
+
+    ``converged`` is 1 iff the returned z has max|residual| <= tolerance and everything is finite
+    (the residual is evaluated at the returned z in every stage); ``chord_steps`` counts the
+    chord steps of the stage that returned (-1 for stage 2). Any J0 is safe: a singular or wrong
+    J0 (e.g. zeros on the first call) only sends the step to stage 1 or 2. The result agrees
+    with ``model.solve`` to the tolerance (a different iteration reaches the same root), not to
+    rounding, unless stage 2 ran (the same iterates as ``<name>_solve_tip``).
+    """
+    settings = settings or CodegenSettings()
+    # Keyed by the whole (frozen) settings: any field may change the graph.
+    cache = model.__dict__.setdefault("_codegen_warm_step_functions", {})
+    if settings not in cache:
+        cache[settings] = _build_warm_step(model, settings)
+    return cache[settings]
+
+
+def _stage_symbols(model: ShapeModel) -> list:
+    """Inputs of every stage and chain level: (z, q, w, p, z0, H ~ J^-1, J, previous step dz,
+    previous residual r)."""
+    graph, n_z = model.graph, model.n_unknowns
+    return [ca.MX.sym("z", n_z), ca.MX.sym("q", graph.sparsity_in(1)), ca.MX.sym("w", graph.sparsity_in(2)),
+            ca.MX.sym("p", graph.sparsity_in(3)), ca.MX.sym("z0", n_z), ca.MX.sym("H", n_z, n_z),
+            ca.MX.sym("J", n_z, n_z), ca.MX.sym("dz", n_z), ca.MX.sym("r", graph.sparsity_out(0))]
+
+
+def _dense_inverse(model: ShapeModel) -> ca.Function:
+    """The small dense inverse as explicit SX (QR): a singular J gives inf/NaN, which the finite
+    check catches (an MX linear solver would make the whole evaluation fail instead)."""
+    n_z = model.n_unknowns
+    J = ca.SX.sym("J", n_z, n_z)
+    return ca.Function(model.name + "_dense_inverse", [J], [ca.solve(J, ca.SX.eye(n_z))], {"cse": True})
+
+
+def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Function, stage: int,
+                 tail: ca.Function) -> ca.Function:
+    """Level functions (z, q, w, p, z0, H, J, dz, r) -> outputs, innermost first. Level k
+    evaluates r(z_k) and returns z_k if converged; else (k > 0, ``warm_broyden``) it updates
+    H ~ J^-1 by the "good" Broyden rank-one (Sherman-Morrison) update with the previous step
+    (dz, r) and steps on, z_{k+1} = z_k - H r(z_k); the last level calls ``tail`` instead."""
+    chord_steps = settings.warm_chord_iterations
+    following = tail
+    for level in reversed(range(chord_steps + 1)):
+        inputs = _stage_symbols(model)
+        z, q, w, p, z0, H, J, dz, r_prev = inputs
+        outputs, norm, ok = evaluate_graph(model.graph, settings.tolerance, z, q, w, p)
+        residual = outputs["residual"]
+        updated = level > 0 and settings.warm_broyden
+        if updated:
+            Hy = H @ (residual - r_prev)
+            H = H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy)
+        # The matrix to carry on: J itself unless a secant update changed H.
+        done = [z, outputs["tip_position"], outputs["tip_rotation"], invert(H) if updated else J, norm,
+                ca.MX(level), ca.MX(stage), ok]
+        more = _stage_symbols(model)
+        label = f"{model.name}_warm_s{stage}_l{level}"
+        switch = short_circuit((label, label + "_on", label + "_keep"), more, following(*more), done, "out")
+        step = -H @ residual
+        z_next = z + step if level < chord_steps else z
+        following = ca.Function(label + "_eval", inputs, switch(ok, z_next, q, w, p, z0, H, J, step, residual, *done))
+    return following
+
+
+def _full_solve_stage(model: ShapeModel, settings: CodegenSettings, jacobian_and_residual) -> ca.Function:
+    """Stage 2: the full solve from z0 (as ``<name>_solve_tip``), then the exact Jacobian at its
+    result."""
+    newton_tip = solve_functions(model, replace(settings, specialize=False, chord_iterations=0))["solve_tip"]
+    inputs = _stage_symbols(model)
+    z, q, w, p, z0, H, J, dz, r = inputs
+    z_n, tip_n, rotation_n, norm_n, ok_n = newton_tip(q, w, p, z0)
+    jacobian_n = ca.densify(jacobian_and_residual(z_n, q, w, p)[0])
+    return ca.Function(model.name + "_warm_newton", inputs,
+                       [z_n, tip_n, rotation_n, jacobian_n, norm_n, ca.MX(-1), ca.MX(2), ok_n])
+
+
+def _refresh_stage(model: ShapeModel, chain: ca.Function, jacobian_and_residual, invert: ca.Function) -> ca.Function:
+    """Stage 1: a fresh Jacobian at z0 (the previous root, near; the last chord iterate may be far
+    off when J0 was bad), then ``chain`` (the chord steps) from z0 with it."""
+    inputs = _stage_symbols(model)
+    z, q, w, p, z0, H, J, dz, r = inputs
+    jacobian_1 = ca.densify(jacobian_and_residual(z0, q, w, p)[0])
+    return ca.Function(model.name + "_warm_refresh", inputs,
+                       chain(z0, q, w, p, z0, invert(jacobian_1), jacobian_1, dz, r))
+
+
+def _build_warm_step(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """Stage 0 (the caller's J0) -> stage 1 -> stage 2, as one Function of (q, w, [p,] z0, J0)."""
+    n_z = model.n_unknowns
+    # The rootfinder's own Jacobian Function (jacobian, residual): the same C as the solve's.
+    jacobian_and_residual = rootfinder(model, settings).get_function("jac_g_x")
+    invert = _dense_inverse(model)
+    newton_stage = _full_solve_stage(model, settings, jacobian_and_residual)
+    refresh_stage = _refresh_stage(model, _chord_chain(model, settings, invert, 1, newton_stage),
+                                   jacobian_and_residual, invert)
+    first_chain = _chord_chain(model, settings, invert, 0, refresh_stage)
+    q, w, p_sym, z0 = _stage_symbols(model)[1:5]
+    J0 = ca.MX.sym("J0", n_z, n_z)
+    p = design_input(model, settings, p_sym)
+    n_r = model.graph.sparsity_out(0).nnz()
+    out = first_chain(z0, q, w, p, z0, invert(J0), J0, ca.DM.zeros(n_z), ca.DM.zeros(n_r))
+    inputs, in_names = signature(settings, q, w, p_sym, z0=z0, J0=J0)
+    return ca.Function(function_prefix(model, settings) + "_warm_step", inputs, list(out), in_names,
+                       list(WARM_STEP_OUTPUTS))
