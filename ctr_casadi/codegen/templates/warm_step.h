@@ -1,0 +1,16 @@
+/* Controller step that carries the shooting Jacobian J (N_Z x N_Z, column-major) from call to
+   call: chord (Broyden-updated) steps with J_guess first, then with a fresh Jacobian, then the
+   full solve; pass the returned J_out (and z_out) to the next call. On the first call pass
+   J_guess = zeros: it only costs the fallback. stage (0, 1, 2) says which ran. Outputs must not
+   alias inputs (CasADi reads inputs while writing outputs). ALWAYS check *converged. */
+static inline int ${prefix}_warm_step_call(${prefix}_workspace *ws, const double *q, const double *w,
+    ${p_arg}const double *z_guess, const double *J_guess, double *z_out, double *tip_position,
+    double *tip_rotation, double *J_out, double *residual_norm, double *chord_steps, double *stage,
+    double *converged) {
+  int i = 0;
+  ws->arg[i++] = q; ws->arg[i++] = w;
+${set_p}  ws->arg[i++] = z_guess; ws->arg[i++] = J_guess;
+  ws->res[0] = z_out; ws->res[1] = tip_position; ws->res[2] = tip_rotation; ws->res[3] = J_out;
+  ws->res[4] = residual_norm; ws->res[5] = chord_steps; ws->res[6] = stage; ws->res[7] = converged;
+  return ws->eval(ws->arg, ws->res, ws->iw, ws->w, ws->mem);
+}
