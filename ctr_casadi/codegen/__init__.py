@@ -1,5 +1,75 @@
-"""Generated C (temporary single module, being split)."""
-from ._old_codegen import *  # noqa
-from ._old_codegen import (WARM_STEP_OUTPUTS, CodegenSettings, GeneratedModel, _build_hash, default_build_dir, generate,
-                           generated_function_roles, generated_functions, rootfinder, solve_functions,
-                           warm_step_function)
+"""Generated C for controllers: the model's solve (and its exact tip Jacobians) as a C library.
+
+``generate(model)`` takes the model's ONE graph (``ShapeModel.graph``) and builds from it
+
+* ``<name>_solve(q, w, p, z0) -> (z, tip_position, tip_rotation, backbone, states,
+  [model extras], residual_norm, converged, load_continuation)``: fast_newton on the graph's
+  residual with a load-ramp fallback, and an honest ``converged`` flag (``solve``);
+* ``<name>_solve_tip``: the same solve without the state matrix (what batches and controllers need);
+* ``<name>_jacobians(q, w, p, z) -> (jacobian_actuation 6x2n, compliance 6x6)`` at a converged
+  ``z`` (implicit-function derivatives, ``ctr_casadi.analysis.jacobians``);
+* ``<name>_warm_step``: the controller step that carries the shooting Jacobian (``warm_step``).
+
+With ``specialize=True`` the design vector ``p`` of one robot is substituted as constants before
+generation, and the functions lose their ``p`` input. The C file, its header and a thin
+controller header (``header``, from ``templates/``) are compiled with the system C compiler into
+``lib<name>.so`` in a build folder keyed by a hash (``build``, safe for concurrent processes);
+``GeneratedModel`` calls the library from Python (``runtime``).
+
+The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``solve``,
+``warm_step``, ``roles`` (which Functions go into a library), ``header``, ``build``, ``runtime``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+
+from ..models.base import ShapeModel
+from .build import build_hash, build_library
+from .header import controller_header
+from .roles import generated_function_roles, generated_functions, named_for_c
+from .runtime import GeneratedModel
+from .settings import CodegenSettings, default_build_dir
+from .solve import rootfinder, solve_functions
+from .warm_step import WARM_STEP_OUTPUTS, warm_step_function
+
+
+def _settings_with(settings: CodegenSettings | None, overrides: dict) -> CodegenSettings:
+    settings = settings or CodegenSettings()
+    unknown = set(overrides) - {f.name for f in fields(CodegenSettings)}
+    if unknown:
+        raise ValueError(f"unknown codegen settings {sorted(unknown)}")
+    return replace(settings, **overrides) if overrides else settings
+
+
+def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings: CodegenSettings | None = None,
+             **overrides) -> GeneratedModel:
+    """Generate, compile (or reuse) the C library of ``model``'s solve; returns a ``GeneratedModel``.
+
+    ``out_dir`` defaults to ``default_build_dir()``; each build lives in ``out_dir/<name>_<hash>/``.
+    ``name`` (a C identifier) prefixes every C symbol; default ``ctr_<model.name>`` (+ ``_spec``).
+    Keyword ``overrides`` replace fields of ``settings`` (e.g. ``tolerance=1e-10, specialize=True``).
+    """
+    if not isinstance(model, ShapeModel):
+        raise ValueError(f"model must be a ctr_casadi ShapeModel, got {type(model).__name__}")
+    settings = _settings_with(settings, overrides)
+    if name is None:
+        name = "ctr_" + model.name + ("_spec" if settings.specialize else "")
+    if not (name.isidentifier() and name.isascii()):
+        raise ValueError(f"name must be a C identifier (letters, digits, _), got {name!r}")
+    compiler, cflags = settings.resolved_compiler(), settings.resolved_cflags()
+
+    functions = named_for_c(generated_function_roles(model, settings), name)
+    function_names = {role: f.name() for role, f in functions.items()}
+    design_tag = ",".join(f"{v:.17g}" for v in model.robot.design_vector())
+    digest = build_hash(list(functions.values()), compiler, cflags, f"name={name};design={design_tag}")
+    # Controllers get a workspace for every function but the full solve (its state matrix is for Python).
+    header = controller_header(model, name, {r: c for r, c in function_names.items() if r != "solve"}, settings)
+    info = {"settings": dict(settings.__dict__), "functions": function_names}
+    build = build_library(default_build_dir() if out_dir is None else out_dir, name, digest,
+                          list(functions.values()), header, compiler, cflags, info)
+    return GeneratedModel.from_build(model, build, settings, function_names)
+
+
+__all__ = ["CodegenSettings", "GeneratedModel", "WARM_STEP_OUTPUTS", "build_hash", "default_build_dir", "generate",
+           "generated_function_roles", "generated_functions", "rootfinder", "solve_functions", "warm_step_function"]

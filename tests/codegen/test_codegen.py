@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.codegen import CodegenSettings, _build_hash, solve_functions
+from ctr_casadi.codegen import CodegenSettings, build_hash, solve_functions
 
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
@@ -118,10 +118,10 @@ def test_cache_reuses_build(model, build_dir, generated):
     assert generated.controller_header.exists() and generated.header.exists()
     # The hash changes with the compiler flags and the Function.
     functions = cc.codegen.generated_functions(model, CodegenSettings())
-    base = _build_hash(functions, "gcc", ("-O3",), "")
-    assert _build_hash(functions, "gcc", ("-O2",), "") != base
+    base = build_hash(functions, "gcc", ("-O3",), "")
+    assert build_hash(functions, "gcc", ("-O2",), "") != base
     other = cc.codegen.generated_functions(model, CodegenSettings(tolerance=1e-10))
-    assert _build_hash(other, "gcc", ("-O3",), "") != base
+    assert build_hash(other, "gcc", ("-O3",), "") != base
 
 
 def test_cflags_environment_override(monkeypatch):
