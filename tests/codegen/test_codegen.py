@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.codegen import CodegenSettings, _build_hash, solve_functions
+from ctr_casadi.codegen import CodegenSettings, build_hash, solve_functions
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
 
 
@@ -118,10 +118,10 @@ def test_cache_reuses_build(model, build_dir, generated):
     assert generated.controller_header.exists() and generated.header.exists()
     # The hash changes with the compiler flags and the Function.
     functions = cc.codegen.generated_functions(model, CodegenSettings())
-    base = _build_hash(functions, "gcc", ("-O3",), "")
-    assert _build_hash(functions, "gcc", ("-O2",), "") != base
+    base = build_hash(functions, "gcc", ("-O3",), "")
+    assert build_hash(functions, "gcc", ("-O2",), "") != base
     other = cc.codegen.generated_functions(model, CodegenSettings(tolerance=1e-10))
-    assert _build_hash(other, "gcc", ("-O3",), "") != base
+    assert build_hash(other, "gcc", ("-O3",), "") != base
 
 
 def test_cflags_environment_override(monkeypatch):
@@ -154,6 +154,23 @@ def test_bad_arguments(model, build_dir):
         CodegenSettings(max_iter=0)
     with pytest.raises(ValueError, match="unknown codegen settings"):
         cc.codegen.generate(model, out_dir=build_dir, tolerence=1e-9)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("tolerance", "x"), ("tolerance", 0.0), ("max_iter", None), ("max_iter", 2.5), ("specialize", "no"),
+    ("cflags", "-O2 -fPIC"), ("cflags", ("-O2", 3)), ("compiler", ""), ("cold_start_load_number", float("nan")),
+    ("load_continuation_stages", -1), ("derivative_directions", 0), ("warm_broyden", 1),
+])
+def test_settings_name_the_bad_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        CodegenSettings(**{field: value})
+
+
+def test_settings_normalize_their_fields():
+    settings = CodegenSettings(cflags=["-O2", "-fPIC", "-shared"], max_iter=30.0, cold_start_load_number=float("inf"))
+    assert settings.cflags == ("-O2", "-fPIC", "-shared") and settings.resolved_cflags() == settings.cflags
+    assert settings == CodegenSettings(cflags=("-O2", "-fPIC", "-shared"), cold_start_load_number=float("inf"))
+    assert hash(settings)  # the whole settings are the cache key of the generated Functions
 
 
 def test_c_controller_reaches_target(model, tmp_path):
@@ -314,11 +331,9 @@ def test_fallback_flag_is_residual_and_branch_test(model, stages):
     # stage-0 root). The stages are recomputed with the same fast_newton Function (same iterates).
     settings = CodegenSettings(load_continuation_stages=stages)
     solve = solve_functions(model, settings)["solve"]
-    rootfinder = cc.codegen._rootfinder(model, settings)
+    rootfinder = cc.codegen.rootfinder(model, settings)
     loads = cc.presets.table3_loads()
-    keep = np.ones(model.load_size)
-    start = 3 * model.n_tubes + 3
-    keep[start : start + 4 * model.point_force_slots : 4] = 0.0
+    keep = model.load_layout.force_mask()  # forces scale with the stage, slot positions s do not
     actuations = ACTUATIONS + [cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
                                             beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
     fallbacks = 0
