@@ -24,6 +24,7 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, stability_margin
+from .sampling import sample_between_nodes
 from .solution import Solution
 
 #: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
@@ -42,11 +43,17 @@ class ShapeModel:
     state matrix and p."""
 
     name = "model"
+    #: Backbone points per node interval in a Solution (``models.sampling``); the node spacing of
+    #: a model decides how many a smooth drawing needs.
+    default_samples_per_piece = 1
 
-    def __init__(self, robot: Robot, point_force_slots: int = 2, settings: SolverSettings | None = None):
+    def __init__(self, robot: Robot, point_force_slots: int = 2, settings: SolverSettings | None = None,
+                 samples_per_piece: int | None = None):
         if not isinstance(robot, Robot):
             raise ValueError(f"robot must be a ctr_casadi.Robot, got {type(robot).__name__}")
         point_force_slots = integer("point_force_slots", point_force_slots, 0)
+        self.samples_per_piece = integer("samples_per_piece", self.default_samples_per_piece
+                                         if samples_per_piece is None else samples_per_piece, 1, 1000)
         if settings is not None and not isinstance(settings, SolverSettings):
             raise ValueError(f"settings must be a ctr_casadi.SolverSettings or None, got {type(settings).__name__}")
         self.robot = robot
@@ -261,13 +268,26 @@ class ShapeModel:
             info["residual_norm"] = residual_norm(out["residual"])
         return self.solution_from_outputs(out, z, **info)
 
+    def backbone_arrays(self, states: np.ndarray) -> dict:
+        """The Solution's per-point arrays from a numeric state matrix: the nodes without
+        zero-length repeats, ``samples_per_piece`` points on each arc between them
+        (``models.sampling``), and ``nodes``, the indices of the nodes among those points."""
+        unpacked = self.state_layout.unpack(states)
+        n_points = states.shape[1]
+        return sample_between_nodes(
+            np.asarray(unpacked["arc_length"]).ravel(),
+            np.asarray(unpacked["position"]).T,
+            np.asarray(unpacked["frame"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
+            np.asarray(unpacked["twist_angle"]).T,
+            np.asarray(unpacked["torsion"]).T,
+            self.samples_per_piece,
+        )
+
     def solution_from_outputs(self, outputs: dict, z, skip=(), **info) -> Solution:
         """Package named graph outputs (``tip_position``, ``tip_rotation``, ``states`` and any
         extras, from the graph itself or from generated code of it) as a ``Solution``; outputs
         named in ``skip`` are not kept as extras."""
-        states = np.asarray(outputs["states"])
-        unpacked = self.state_layout.unpack(states)
-        n_points = states.shape[1]
+        arrays = self.backbone_arrays(np.asarray(outputs["states"]))
         extras = {
             key: np.asarray(value)
             for key, value in outputs.items()
@@ -277,11 +297,12 @@ class ShapeModel:
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),
             tip_rotation=np.asarray(outputs["tip_rotation"]),
-            backbone=np.asarray(unpacked["position"]).T,
-            arc_length=np.asarray(unpacked["arc_length"]).ravel(),
-            frames=np.asarray(unpacked["frame"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
-            twist_angle=np.asarray(unpacked["twist_angle"]).T,
-            torsion=np.asarray(unpacked["torsion"]).T,
+            backbone=arrays["position"],
+            arc_length=arrays["arc_length"],
+            frames=arrays["frames"],
+            twist_angle=arrays["twist_angle"],
+            torsion=arrays["torsion"],
+            corners=arrays["position"][arrays["nodes"]],
             unknowns=np.asarray(z, dtype=float).ravel(),
             extras=extras,
             **info,

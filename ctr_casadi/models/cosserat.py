@@ -33,9 +33,11 @@ class CosseratModel(ShapeModel):
 
     name = "cosserat"
 
-    def __init__(self, robot, steps_per_segment: int = 40, point_force_slots: int = 2, settings=None):
+    def __init__(self, robot, steps_per_segment: int = 40, point_force_slots: int = 2, settings=None,
+                 samples_per_piece: int | None = None):
         self.steps_per_segment = check_nodes_per_segment("steps_per_segment", steps_per_segment)
-        super().__init__(robot, point_force_slots=point_force_slots, settings=settings)
+        super().__init__(robot, point_force_slots=point_force_slots, settings=settings,
+                         samples_per_piece=samples_per_piece)
 
     # --- physics -------------------------------------------------------------------------
     @property

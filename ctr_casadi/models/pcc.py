@@ -28,14 +28,16 @@ from .physics import SegmentParameters, arc_piece, bending_curvature
 class PCCModel(ShapeModel):
     """Piecewise-constant-curvature CTR baseline: torsionally rigid, loads ignored (closed form).
 
-    ``pieces_per_section`` only sets how many backbone points each (exact) arc gets.
+    ``pieces_per_section`` only sets how many nodes (corners) each exact arc gets.
     """
 
     name = "pcc"
+    default_samples_per_piece = 4
 
-    def __init__(self, robot, pieces_per_section: int = 10, point_force_slots: int = 2):
+    def __init__(self, robot, pieces_per_section: int = 10, point_force_slots: int = 2,
+                 samples_per_piece: int | None = None):
         self.pieces_per_section = check_nodes_per_segment("pieces_per_section", pieces_per_section)
-        super().__init__(robot, point_force_slots=point_force_slots)
+        super().__init__(robot, point_force_slots=point_force_slots, samples_per_piece=samples_per_piece)
 
     @property
     def n_segments(self) -> int:

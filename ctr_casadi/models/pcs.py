@@ -84,10 +84,12 @@ class PCSModel(ShapeModel):
         Default solver of ``solve``; "lyapunov" (the paper's Theorem-2 loop, ``numerics.lyapunov``) needs
         formulation="paper". ``solve(..., solver=...)`` overrides it per call.
     lyapunov_settings : LyapunovSettings or None
-    point_force_slots, settings : as in every ShapeModel.
+    point_force_slots, settings, samples_per_piece : as in every ShapeModel (``samples_per_piece``:
+        backbone points on each exact arc of a Solution, default 4).
     """
 
     name = "pcs"
+    default_samples_per_piece = 4
 
     def __init__(
         self,
@@ -99,6 +101,7 @@ class PCSModel(ShapeModel):
         lyapunov_settings=None,
         point_force_slots: int = 2,
         settings=None,
+        samples_per_piece: int | None = None,
     ):
         check_nodes_per_segment("pieces_per_section", pieces_per_section)
         if isinstance(order, bool) or order not in (1, 2):
@@ -115,7 +118,8 @@ class PCSModel(ShapeModel):
         self.lyapunov_settings = lyapunov_settings or LyapunovSettings()
         self._lyapunov = None
         self._guess_model = None
-        super().__init__(robot, point_force_slots=point_force_slots, settings=settings)
+        super().__init__(robot, point_force_slots=point_force_slots, settings=settings,
+                         samples_per_piece=samples_per_piece)
 
     @staticmethod
     def _check_solver_name(solver, formulation):

@@ -18,7 +18,8 @@ class Solution:
     tip_rotation: np.ndarray
     """(3, 3) Bishop frame at the tip; its third column is the tip tangent."""
     backbone: np.ndarray
-    """(N, 3) points along the exposed backbone, s = 0 first [m]."""
+    """(N, 3) points along the exposed backbone, s = 0 first [m]: the model's nodes and
+    ``samples_per_piece`` points on the exact arc between each two (``corners`` are the nodes)."""
     arc_length: np.ndarray
     """(N,) arc length of each backbone point [m]."""
     frames: np.ndarray
@@ -45,6 +46,9 @@ class Solution:
     """Wall time of the solve [s]."""
     actuation: object = None
     loads: object = None
+    corners: np.ndarray | None = None
+    """(M, 3) the model's own nodes [m]: piece corners (PCS, PCC) or RK4 steps (Cosserat), with
+    the repeats of zero-length segments (unused point-force slots) dropped."""
     extras: dict = field(default_factory=dict)
     """Model-specific outputs (e.g. PCS corner positions)."""
     jacobian_actuation: np.ndarray | None = None
