@@ -11,7 +11,7 @@ import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
 from ctr_casadi.models.physics import arc_piece, sinc_of_square
 
-from .references import circular_arc_chain, constant_strain_arc
+from ..references import circular_arc_chain, constant_strain_arc
 
 PIECES = (5, 10, 20, 40)
 

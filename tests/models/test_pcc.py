@@ -5,7 +5,7 @@ import pytest
 
 import ctr_casadi as cc
 
-from .references import circular_arc_chain, torsionally_rigid_chain
+from ..references import circular_arc_chain, torsionally_rigid_chain
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.analysis.jacobians import rotation_vector, tip_jacobians
 
-from . import references
+from .. import references
 
 STEPS = 4
 RELATIVE = 1e-5

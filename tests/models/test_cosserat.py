@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 import ctr_casadi as cc
 
-from .references import cantilever_tip_deflection, circular_arc_chain, elastica_cantilever_tip
+from ..references import cantilever_tip_deflection, circular_arc_chain, elastica_cantilever_tip
 
 TIGHT = cc.SolverSettings(tolerance=1e-12)
 
