@@ -8,20 +8,20 @@ import ctr_casadi as cc
 from ctr_casadi.analysis.jacobians import rotation_vector, tip_jacobians
 
 from .. import references
+from ..conftest import TIGHT_SOLVER
 
 STEPS = 4
 RELATIVE = 1e-5
 
 
 @pytest.fixture(scope="module")
-def model():
-    # A tight solver tolerance so that the finite differences see converged solves.
-    return cc.CosseratModel(cc.presets.table2(), steps_per_segment=STEPS, settings=cc.SolverSettings(tolerance=1e-12))
+def model(table2):
+    return cc.CosseratModel(table2, steps_per_segment=STEPS, settings=TIGHT_SOLVER)
 
 
 @pytest.fixture(scope="module")
-def solution(model):
-    solution = model.solve(cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06)), cc.presets.table3_loads())
+def solution(model, table3_loads):
+    solution = model.solve(cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06)), table3_loads)
     assert solution.converged
     return solution
 
@@ -80,13 +80,13 @@ def test_compliance_matches_central_differences(model, solution):
     assert_columns_close(compliance, fd)
 
 
-def test_compliance_of_straight_tubes_is_the_stepped_cantilever(model):
+def test_compliance_of_straight_tubes_is_the_stepped_cantilever(model, table2):
     # Straight tubes, unloaded: the compliance at zero load is that of the linear stepped
     # cantilever (overlapping tubes add their EI), the same about x and y, zero axially.
     straight = cc.Robot(tuple(
         cc.Tube(t.inner_diameter, t.outer_diameter, t.straight_length, t.curved_length, 0.0,
                 t.youngs_modulus, t.shear_modulus)
-        for t in cc.presets.table2().tubes
+        for t in table2.tubes
     ))
     actuation = cc.Actuation(alpha=(0.0, 0.0, 0.0), beta=(0.12, 0.07, 0.06))
     rod = cc.CosseratModel(straight, steps_per_segment=STEPS)
@@ -109,8 +109,8 @@ def test_unconverged_solution_is_rejected(model, solution):
         tip_jacobians(model, "solution")
 
 
-def test_generated_jacobians_equal_python(model, solution, tmp_path_factory):
-    generated = cc.codegen.generate(model, out_dir=tmp_path_factory.getbasetemp() / "ctr_casadi_build")
+def test_generated_jacobians_equal_python(model, solution, build_dir):
+    generated = cc.codegen.generate(model, out_dir=build_dir)
     jac, compliance = tip_jacobians(model, solution)
     c_solution = cc.Solution(**{**solution.__dict__})
     jac_c, compliance_c = generated.tip_jacobians(c_solution)
@@ -119,9 +119,9 @@ def test_generated_jacobians_equal_python(model, solution, tmp_path_factory):
     assert c_solution.jacobian_actuation is jac_c
 
 
-def test_pcc_jacobians_have_no_unknowns_and_zero_compliance():
+def test_pcc_jacobians_have_no_unknowns_and_zero_compliance(table2):
     """PCC has no unknowns (the implicit part drops out) and ignores loads (zero compliance)."""
-    pcc = cc.PCCModel(cc.presets.table2())
+    pcc = cc.PCCModel(table2)
     solution = pcc.solve(cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06)))
     jac, compliance = tip_jacobians(pcc, solution)
     np.testing.assert_array_equal(compliance, 0.0)

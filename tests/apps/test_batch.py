@@ -9,18 +9,17 @@ STEPS = 4
 
 
 @pytest.fixture(scope="module")
-def model():
-    return cc.CosseratModel(cc.presets.table2(), steps_per_segment=STEPS)
+def model(table2):
+    return cc.CosseratModel(table2, steps_per_segment=STEPS)
 
 
 @pytest.fixture(scope="module")
-def path(model):
+def path(model, table3_loads):
     """Nearby actuations and their Python solutions under the Table 3 loads."""
-    loads = cc.presets.table3_loads()
     actuations = [
         cc.Actuation(alpha=(0.01 * k, 0.4 + 0.01 * k, 0.8), beta=(0.12 - 5e-5 * k, 0.07, 0.06)) for k in range(7)
     ]
-    solutions = [model.solve(a, loads) for a in actuations]
+    solutions = [model.solve(a, table3_loads) for a in actuations]
     assert all(s.converged for s in solutions)
     return actuations, solutions
 
@@ -37,29 +36,29 @@ def check_against(result, model, actuations, guesses):
         np.testing.assert_allclose(result.unknowns[k], solution.unknowns, rtol=0, atol=1e-11)
 
 
-def test_batch_equals_single_solves(model, path):
+def test_batch_equals_single_solves(model, path, table3_loads):
     actuations, solutions = path
     # Warm: each configuration guessed from its neighbour's solution.
     guesses = np.array([solutions[max(k - 1, 0)].unknowns for k in range(len(solutions))])
-    result = cc.solve_batch(model, actuations, cc.presets.table3_loads(), guesses=guesses)
+    result = cc.solve_batch(model, actuations, table3_loads, guesses=guesses)
     assert result.unknowns.shape == (7, model.n_unknowns)
     assert result.tip_position.shape == (7, 3) and result.tip_rotation.shape == (7, 3, 3)
     check_against(result, model, actuations, guesses)
 
 
-def test_generated_batch_equals_single_solves(model, path, tmp_path_factory):
-    generated = cc.codegen.generate(model, out_dir=tmp_path_factory.getbasetemp() / "ctr_casadi_build")
+def test_generated_batch_equals_single_solves(model, path, build_dir, table3_loads):
+    generated = cc.codegen.generate(model, out_dir=build_dir)
     actuations, solutions = path
     guesses = np.array([solutions[max(k - 1, 0)].unknowns for k in range(len(solutions))])
-    loads = [cc.presets.table3_loads()] * len(actuations)  # one Loads per configuration
+    loads = [table3_loads] * len(actuations)  # one Loads per configuration
     check_against(cc.solve_batch(generated, actuations, loads, guesses=guesses, threads=2), model, actuations, guesses)
 
 
-def test_batch_reports_each_failure(model, path):
+def test_batch_reports_each_failure(model, path, table3_loads):
     actuations, solutions = path
     # Cold plain Newton under load fails (Python needs continuation); unloaded it converges.
     plain = cc.codegen.CodegenSettings(load_continuation_stages=0)
-    result = cc.solve_batch(model, actuations[:2] + [actuations[0]], [cc.presets.table3_loads()] * 2 + [None],
+    result = cc.solve_batch(model, actuations[:2] + [actuations[0]], [table3_loads] * 2 + [None],
                             settings=plain)
     assert not result.converged[0] and not result.converged[1]
     assert result.converged[2]

@@ -17,30 +17,20 @@ def assert_png(path):
 
 
 @pytest.fixture(scope="module")
-def table5():
-    return cc.presets.table5()
-
-
-@pytest.fixture(scope="module")
-def coarse(table5):
-    return cc.CosseratModel(table5, steps_per_segment=10)
-
-
-@pytest.fixture(scope="module")
-def solutions(table5, coarse):
+def solutions(table5, table5_cosserat):
     fine = cc.CosseratModel(table5, steps_per_segment=40)
     actuation = cc.Actuation((0.3, 0.0), (0.195, 0.115))
     loads = cc.Loads(tip_forces={0: (0.0, 0.05, 0.0)})
     reference = fine.solve(actuation, loads)
-    loaded = coarse.solve(actuation, loads)
-    unloaded = coarse.solve(actuation)
+    loaded = table5_cosserat.solve(actuation, loads)
+    unloaded = table5_cosserat.solve(actuation)
     assert reference.converged and loaded.converged and unloaded.converged
     return reference, loaded, unloaded
 
 
 @pytest.fixture(scope="module")
-def path_result(coarse):
-    result = cc.follow_path(coarse, cc.presets.table6_path(3, stride=8))
+def path_result(table5_cosserat):
+    result = cc.follow_path(table5_cosserat, cc.presets.table6_path(3, stride=8))
     assert result.converged
     return result
 

@@ -12,15 +12,7 @@ from ctr_casadi.cli import main
 from ctr_casadi.apps.paths import path_lengths
 from ctr_casadi.description.presets import TABLE6, table6_path
 
-
-@pytest.fixture(scope="module")
-def table5():
-    return cc.presets.table5()
-
-
-@pytest.fixture(scope="module")
-def model(table5):
-    return cc.CosseratModel(table5, steps_per_segment=10)
+from ..conftest import SAME_ROOT
 
 
 @pytest.fixture(scope="module")
@@ -29,8 +21,8 @@ def path3():
 
 
 @pytest.fixture(scope="module")
-def warm_result(model, path3):
-    return cc.follow_path(model, path3)
+def warm_result(table5_cosserat, path3):
+    return cc.follow_path(table5_cosserat, path3)
 
 
 # --- Table 6 conversion -------------------------------------------------------------------
@@ -89,14 +81,14 @@ def test_table6_path_converges_at_every_step(warm_result, path3):
     assert np.all(warm_result.stability_margins > 0)
 
 
-def test_warm_starts_need_fewer_iterations_than_cold_starts(model, path3, warm_result):
-    cold = cc.follow_path(model, path3, settings=cc.PathSettings(warm_start=False))
+def test_warm_starts_need_fewer_iterations_than_cold_starts(table5_cosserat, path3, warm_result):
+    cold = cc.follow_path(table5_cosserat, path3, settings=cc.PathSettings(warm_start=False))
     assert cold.converged
     assert not any(step.warm_started for step in cold.steps)
     assert all(step.warm_started for step in warm_result.steps[1:])
     assert warm_result.iterations.sum() < cold.iterations.sum()
     # same equilibria either way: the warm start changes the path to the root, not the root
-    np.testing.assert_allclose(warm_result.tip_positions, cold.tip_positions, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(warm_result.tip_positions, cold.tip_positions, rtol=0, atol=SAME_ROOT)
 
 
 def snap_robot(straight_length=0.2):
@@ -148,22 +140,22 @@ def test_unconverged_steps_are_reported(table5):
     assert all(math.isnan(step.stability_margin) for step in failed)
 
 
-def test_follow_path_bad_inputs(model, path3):
+def test_follow_path_bad_inputs(table5_cosserat, path3):
     with pytest.raises(ValueError, match="actuations"):
-        cc.follow_path(model, [])
+        cc.follow_path(table5_cosserat, [])
     with pytest.raises(ValueError, match="actuations\\[1\\]"):
-        cc.follow_path(model, [path3[0], (0, 0, 0.2, 0.1)])
+        cc.follow_path(table5_cosserat, [path3[0], (0, 0, 0.2, 0.1)])
     with pytest.raises(ValueError, match="loads"):
-        cc.follow_path(model, path3[:3], [cc.Loads()] * 2)
+        cc.follow_path(table5_cosserat, path3[:3], [cc.Loads()] * 2)
     for field, value in (("jump_threshold", 0.0), ("jump_factor", -1.0), ("rotation_length", float("nan")),
                          ("jump_window", 0)):
         with pytest.raises(ValueError, match=field):
             cc.PathSettings(**{field: value})
 
 
-def test_loads_per_step(model, path3):
+def test_loads_per_step(table5_cosserat, path3):
     loads = [cc.Loads(tip_forces={0: (0.0, 0.01 * k, 0.0)}) for k in range(4)]
-    result = cc.follow_path(model, path3[:4], loads)
+    result = cc.follow_path(table5_cosserat, path3[:4], loads)
     assert result.converged
     assert [step.solution.loads for step in result.steps] == loads
 
@@ -229,10 +221,9 @@ def test_cold_start_onto_the_unstable_branch_flips_the_determinant():
     assert warm.snaps == []
 
 
-def test_no_snap_is_flagged_before_there_is_a_reference_rate():
+def test_no_snap_is_flagged_before_there_is_a_reference_rate(table5):
     """A short smooth sweep: the first steps have no rate history to compare a jump with."""
-    robot = cc.presets.table5()
-    model = cc.CosseratModel(robot, steps_per_segment=10)
+    model = cc.CosseratModel(table5, steps_per_segment=10)
     actuations = [cc.Actuation((0.0, a), (0.195, 0.115)) for a in np.linspace(0.0, 2.4, 4)]
     result = cc.follow_path(model, actuations, cc.Loads(tip_forces={0: (0.05, 0.0, 0.0)}))
     assert all(step.solution.converged for step in result.steps)

@@ -36,38 +36,28 @@ def by_step(rows, component):
 
 
 @pytest.fixture(scope="module")
-def table5():
-    return cc.presets.table5()
-
-
-@pytest.fixture(scope="module")
-def model(table5):
-    return cc.CosseratModel(table5, steps_per_segment=10)
-
-
-@pytest.fixture(scope="module")
 def loads():
     return cc.Loads(tip_forces={0: (0.0, 0.05, 0.0)}, point_forces=[(0.03, (0.02, 0.0, 0.0))], gravity=cc.DEFAULT_GRAVITY)
 
 
 @pytest.fixture(scope="module")
-def single(model, loads, tmp_path_factory):
-    solution = model.solve(cc.Actuation((0.4, -0.2), (0.18, 0.11)), loads)
+def single(table5_cosserat, loads, tmp_path_factory):
+    solution = table5_cosserat.solve(cc.Actuation((0.4, -0.2), (0.18, 0.11)), loads)
     assert solution.converged
     path = tmp_path_factory.mktemp("rrd") / "one.rrd"
-    with RerunLogger(model.robot, RerunSink.save(path)) as logger:
-        logger.log_solution(solution, stability_margin=model.stability_margin(solution))
+    with RerunLogger(table5_cosserat.robot, RerunSink.save(path)) as logger:
+        logger.log_solution(solution, stability_margin=table5_cosserat.stability_margin(solution))
     return solution, read_rrd(path), path
 
 
 @pytest.fixture(scope="module")
-def path_log(model, tmp_path_factory):
+def path_log(table5_cosserat, tmp_path_factory):
     actuations = cc.presets.table6_path(3, stride=6)
     assert len(actuations) == 20
-    result = cc.follow_path(model, actuations)
+    result = cc.follow_path(table5_cosserat, actuations)
     assert result.converged
     path = tmp_path_factory.mktemp("rrd") / "path.rrd"
-    with RerunLogger(model.robot, RerunSink.save(path)) as logger:
+    with RerunLogger(table5_cosserat.robot, RerunSink.save(path)) as logger:
         logger.log_path(result)
     return result, read_rrd(path), path
 
@@ -154,8 +144,8 @@ def test_recording_carries_the_default_blueprint(path_log):
     assert len(reader.blueprints()) == 1
 
 
-def test_loggers_do_not_share_state(table5, model, tmp_path):
-    solution = model.solve(cc.Actuation((0.0, 0.0), (0.195, 0.115)))
+def test_loggers_do_not_share_state(table5, table5_cosserat, tmp_path):
+    solution = table5_cosserat.solve(cc.Actuation((0.0, 0.0), (0.195, 0.115)))
     first = RerunLogger(table5, RerunSink.save(tmp_path / "a.rrd"))
     second = RerunLogger(table5, RerunSink.save(tmp_path / "b.rrd"))
     first.log_solution(solution, step=0)
@@ -189,7 +179,7 @@ def test_bad_sinks(kwargs, field):
         RerunSink(**kwargs)
 
 
-def test_bad_logger_inputs(table5, model):
+def test_bad_logger_inputs(table5, table5_cosserat):
     with pytest.raises(ValueError, match="robot"):
         RerunLogger("table5")
     with pytest.raises(ValueError, match="force_scale"):
@@ -197,6 +187,6 @@ def test_bad_logger_inputs(table5, model):
     logger = RerunLogger(table5)
     with pytest.raises(ValueError, match="solution"):
         logger.log_solution("not a solution")
-    solution = model.solve(cc.Actuation((0.0, 0.0), (0.195, 0.115)))
+    solution = table5_cosserat.solve(cc.Actuation((0.0, 0.0), (0.195, 0.115)))
     with pytest.raises(ValueError, match="path_s"):
         logger.log_sequence([solution, solution], path_s=[0.0])

@@ -20,8 +20,8 @@ def tube(**overrides):
     return cc.Tube(**values)
 
 
-def test_presets_are_in_si_units():
-    robot = cc.presets.table2()
+def test_presets_are_in_si_units(table2, table5):
+    robot = table2
     assert robot.n_tubes == 3
     inner = robot.tubes[0]
     assert inner.inner_diameter == pytest.approx(0.385e-3)
@@ -32,11 +32,11 @@ def test_presets_are_in_si_units():
     assert inner.shear_modulus == pytest.approx(26.31e9)
     assert inner.second_moment == pytest.approx(math.pi * (0.515e-3**4 - 0.385e-3**4) / 64)
     assert inner.torsional_stiffness == pytest.approx(2 * 26.31e9 * inner.second_moment)
-    assert cc.presets.table5().n_tubes == 2
+    assert table5.n_tubes == 2
 
 
-def test_design_vector_round_trip():
-    robot = cc.presets.table2()
+def test_design_vector_round_trip(table2):
+    robot = table2
     assert cc.Robot.from_design_vector(robot.design_vector()) == robot
 
 
@@ -72,9 +72,9 @@ def test_tubes_must_nest():
         cc.Robot(())
 
 
-def test_actuation_rules():
-    robot = cc.presets.table2()
-    good = cc.presets.demo_actuation()
+def test_actuation_rules(table2, demo_actuation):
+    robot = table2
+    good = demo_actuation
     good.validate_for(robot)
     cases = [
         (cc.Actuation((0, 0), (0.1, 0.05)), "alpha must have length 3"),
@@ -94,9 +94,9 @@ def test_actuation_rules():
         cc.Actuation((0, 0, 0), (0.12, float("inf"), 0.06))
 
 
-def test_load_rules():
-    robot = cc.presets.table2()
-    actuation = cc.presets.demo_actuation()
+def test_load_rules(table2, demo_actuation):
+    robot = table2
+    actuation = demo_actuation
     with pytest.raises(ValueError, match="tip_forces names tube 3"):
         cc.Loads(tip_forces={3: (0, 0, 1)}).validate_for(robot, actuation)
     with pytest.raises(ValueError, match="point_forces.*outside the exposed robot"):

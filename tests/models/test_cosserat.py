@@ -9,24 +9,12 @@ from hypothesis import given, settings, strategies as st
 
 import ctr_casadi as cc
 
+from ..conftest import TIGHT_SOLVER
 from ..references import cantilever_tip_deflection, circular_arc_chain, elastica_cantilever_tip
 
-TIGHT = cc.SolverSettings(tolerance=1e-12)
-
-
 @pytest.fixture(scope="module")
-def table2():
-    return cc.presets.table2()
-
-
-@pytest.fixture(scope="module")
-def model(table2):
-    return cc.CosseratModel(table2, steps_per_segment=40)
-
-
-@pytest.fixture(scope="module")
-def demo(model):
-    return model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads())
+def demo(table2_cosserat, demo_actuation, table3_loads):
+    return table2_cosserat.solve(demo_actuation, table3_loads)
 
 
 def rot_z(angle):
@@ -38,9 +26,9 @@ def rot_z(angle):
     "alpha, beta",
     [(0.0, (0.12, 0.07, 0.06)), (1.3, (0.15, 0.06, 0.05)), (-2.0, (0.05, 0.05, 0.05)), (0.4, (0.2, 0.1, 0.08))],
 )
-def test_unloaded_equal_alpha_is_chain_of_arcs(model, table2, alpha, beta):
+def test_unloaded_equal_alpha_is_chain_of_arcs(table2_cosserat, table2, alpha, beta):
     actuation = cc.Actuation((alpha,) * 3, beta)
-    sol = model.solve(actuation)
+    sol = table2_cosserat.solve(actuation)
     ref = circular_arc_chain(table2, actuation)
     assert sol.converged
     assert np.linalg.norm(sol.tip_position - ref["tip_position"]) < 1e-9
@@ -78,12 +66,12 @@ def test_large_tip_force_matches_elastica():
     assert abs(sol.tip_position[2] - exact["z"]) < 1e-6
 
 
-def test_fourth_order_convergence(table2):
-    actuation = cc.presets.demo_actuation()
-    loads = cc.presets.table3_loads().scaled(0.5)
+def test_fourth_order_convergence(table2, demo_actuation, table3_loads):
+    actuation = demo_actuation
+    loads = table3_loads.scaled(0.5)
     tips = []
     for steps in (10, 20, 40, 80):
-        sol = cc.CosseratModel(table2, steps_per_segment=steps, settings=TIGHT).solve(actuation, loads)
+        sol = cc.CosseratModel(table2, steps_per_segment=steps, settings=TIGHT_SOLVER).solve(actuation, loads)
         assert sol.converged
         tips.append(sol.tip_position)
     differences = [np.linalg.norm(a - b) for a, b in zip(tips[:-1], tips[1:])]
@@ -91,9 +79,9 @@ def test_fourth_order_convergence(table2):
     assert min(orders) >= 3.5, orders
 
 
-def test_demo_configuration_converges(demo, model):
+def test_demo_configuration_converges(demo, table2_cosserat):
     assert demo.converged
-    assert demo.residual_norm <= model.settings.tolerance
+    assert demo.residual_norm <= table2_cosserat.settings.tolerance
     # Table 3 forces bend the Table 2 robot far over: the tip tangent turns by more than 60 deg.
     assert demo.tip_tangent[2] < math.cos(math.radians(60))
 
@@ -115,25 +103,25 @@ def mapped_unknowns(z, linear):
 
 @settings(max_examples=4, deadline=None)
 @given(angle=st.floats(-math.pi, math.pi))
-def test_rotation_symmetry(model, demo, angle):
-    base = cc.presets.demo_actuation()
-    loads = cc.presets.table3_loads()
+def test_rotation_symmetry(table2_cosserat, demo, angle, demo_actuation, table3_loads):
+    base = demo_actuation
+    loads = table3_loads
     R = rot_z(angle)
     rotated_loads = cc.Loads(tip_forces={i: tuple(R @ f) for i, f in loads.tip_forces.items()})
     actuation = cc.Actuation(tuple(a + angle for a in base.alpha), base.beta)
-    sol = model.solve(actuation, rotated_loads, guess=mapped_unknowns(demo.unknowns, R))
+    sol = table2_cosserat.solve(actuation, rotated_loads, guess=mapped_unknowns(demo.unknowns, R))
     assert sol.converged
     np.testing.assert_allclose(sol.tip_position, R @ demo.tip_position, atol=1e-10)
     np.testing.assert_allclose(sol.torsion, demo.torsion, atol=1e-8)
     np.testing.assert_allclose(sol.unknowns, mapped_unknowns(demo.unknowns, R), atol=1e-8)
 
 
-def test_mirror_symmetry(model, demo):
-    base = cc.presets.demo_actuation()
+def test_mirror_symmetry(table2_cosserat, demo, demo_actuation, table3_loads):
+    base = demo_actuation
     S = np.diag([1.0, -1.0, 1.0])
-    loads = cc.presets.table3_loads()
+    loads = table3_loads
     mirrored = cc.Loads(tip_forces={i: tuple(S @ f) for i, f in loads.tip_forces.items()})
-    sol = model.solve(cc.Actuation(tuple(-a for a in base.alpha), base.beta), mirrored)
+    sol = table2_cosserat.solve(cc.Actuation(tuple(-a for a in base.alpha), base.beta), mirrored)
     assert sol.converged
     np.testing.assert_allclose(sol.unknowns, mapped_unknowns(demo.unknowns, S), atol=1e-8)
     np.testing.assert_allclose(sol.tip_position, S @ demo.tip_position, atol=1e-10)
@@ -147,7 +135,7 @@ def point_on_backbone(sol, s):
 
 
 def test_global_equilibrium_point_loads(table2):
-    model = cc.CosseratModel(table2, steps_per_segment=40, settings=TIGHT)
+    model = cc.CosseratModel(table2, steps_per_segment=40, settings=TIGHT_SOLVER)
     actuation = cc.Actuation((0.3, 2.0, -1.0), (0.13, 0.07, 0.05))
     loads = cc.Loads(
         tip_forces={0: (0.02, -0.05, -0.1), 1: (0.0, 0.1, 0.0), 2: (-0.2, 0.0, 0.03)},
@@ -174,7 +162,7 @@ def test_global_equilibrium_point_loads(table2):
 def test_distributed_load_and_gravity_balance(table2):
     """Moment balance with distributed loads needs a quadrature of p x f; Simpson's rule on the
     RK4 nodes is exact to O(h^4), so the balance is checked at the quadrature's own accuracy."""
-    model = cc.CosseratModel(table2, steps_per_segment=40, settings=TIGHT)
+    model = cc.CosseratModel(table2, steps_per_segment=40, settings=TIGHT_SOLVER)
     actuation = cc.Actuation((0.0, 1.0, 2.0), (0.12, 0.07, 0.06))
     loads = cc.Loads(distributed_force=(0.0, 0.3, 0.0), gravity=(0.0, -9.81, 0.0))
     sol = model.solve(actuation, loads)
@@ -196,25 +184,25 @@ def test_distributed_load_and_gravity_balance(table2):
     assert np.linalg.norm(states[model.state_layout.moment, 0] - moment) <= 1e-5 * np.linalg.norm(moment)
 
 
-def test_non_converging_solve_is_reported(table2, demo):
+def test_non_converging_solve_is_reported(table2, demo, demo_actuation, table3_loads):
     model = cc.CosseratModel(table2, steps_per_segment=10,
                              settings=cc.SolverSettings(max_iter=1, continuation=False))
-    sol = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads())
+    sol = model.solve(demo_actuation, table3_loads)
     assert not sol.converged
     assert sol.residual_norm > model.settings.tolerance
     assert sol.strategy == "failed"
 
 
-def test_bad_guess_and_inputs(model):
+def test_bad_guess_and_inputs(table2_cosserat, demo_actuation, table2):
     with pytest.raises(ValueError, match="guess must have length 5"):
-        model.solve(cc.presets.demo_actuation(), guess=[0.0, 0.0])
+        table2_cosserat.solve(demo_actuation, guess=[0.0, 0.0])
     with pytest.raises(ValueError, match="guess must be finite"):
-        model.solve(cc.presets.demo_actuation(), guess=[0.0, float("nan"), 0, 0, 0])
+        table2_cosserat.solve(demo_actuation, guess=[0.0, float("nan"), 0, 0, 0])
     for steps in (0, 2.5, 10**8, True):
         with pytest.raises(ValueError, match="steps_per_segment must be an integer"):
-            cc.CosseratModel(cc.presets.table2(), steps_per_segment=steps)
+            cc.CosseratModel(table2, steps_per_segment=steps)
     with pytest.raises(ValueError, match="point_forces has 3 entries"):
-        model.solve(cc.presets.demo_actuation(), cc.Loads(point_forces=[(0.01, (0, 0, 0))] * 3))
+        table2_cosserat.solve(demo_actuation, cc.Loads(point_forces=[(0.01, (0, 0, 0))] * 3))
 
 
 def test_graph_takes_design_parameters(table2):

@@ -11,14 +11,10 @@ import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
 from ctr_casadi.models.physics import arc_piece, sinc_of_square
 
+from ..conftest import EXACT_ARC, SAME_ROOT
 from ..references import circular_arc_chain, constant_strain_arc
 
 PIECES = (5, 10, 20, 40)
-
-
-@pytest.fixture(scope="module")
-def table2():
-    return cc.presets.table2()
 
 
 def accuracy_configurations(robot, count=24, seed=3):
@@ -148,8 +144,8 @@ def test_unloaded_equal_alpha_is_the_closed_form_arc_chain(table2, order, formul
     solution = model.solve(actuation)
     expected = circular_arc_chain(table2, actuation)
     assert solution.converged
-    np.testing.assert_allclose(solution.tip_position, expected["tip_position"], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(solution.tip_tangent, expected["tip_tangent"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(solution.tip_position, expected["tip_position"], rtol=0, atol=EXACT_ARC)
+    np.testing.assert_allclose(solution.tip_tangent, expected["tip_tangent"], rtol=0, atol=EXACT_ARC)
     np.testing.assert_allclose(solution.torsion, 0.0, atol=1e-12)
 
 
@@ -185,18 +181,18 @@ def test_shooting_and_paper_formulations_give_the_same_shape(table2, order, actu
     shooting = _model(table2, 5, order).solve(actuation, loads)
     paper = _model(table2, 5, order, "paper").solve(actuation, loads)
     assert shooting.converged and paper.converged
-    np.testing.assert_allclose(paper.backbone, shooting.backbone, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(paper.frames, shooting.frames, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(paper.backbone, shooting.backbone, rtol=0, atol=SAME_ROOT)
+    np.testing.assert_allclose(paper.frames, shooting.frames, rtol=0, atol=SAME_ROOT)
     np.testing.assert_allclose(paper.torsion, shooting.torsion, rtol=0, atol=1e-7)
     # The paper's fixed point holds: the fed-back corners are the computed ones.
     corners = paper.unknowns[3:].reshape(-1, 3)
-    np.testing.assert_allclose(corners, paper.backbone[1:], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(corners, paper.backbone[1:], rtol=0, atol=SAME_ROOT)
 
 
-def test_paper_formulation_starts_from_the_pcc_corners(table2):
+def test_paper_formulation_starts_from_the_pcc_corners(table2, demo_actuation, table3_loads):
     model = _model(table2, 5, 2, "paper")
-    actuation = cc.presets.demo_actuation()
-    q, w, p = model.encode(actuation, cc.presets.table3_loads())
+    actuation = demo_actuation
+    q, w, p = model.encode(actuation, table3_loads)
     guess = model.default_guess(q, w, p)
     pcc = cc.PCCModel(table2, pieces_per_section=5).solve(actuation)
     np.testing.assert_array_equal(guess[:3], 0.0)
@@ -236,7 +232,7 @@ def test_default_solve_finds_the_same_equilibrium_as_the_warm_start(table2, refe
         cold = model.solve(actuation, loads)
         warm = model.solve(actuation, loads, guess=shooting_guess_from_cosserat(table2, reference))
         assert cold.converged and warm.converged
-        np.testing.assert_allclose(cold.tip_position, warm.tip_position, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cold.tip_position, warm.tip_position, rtol=0, atol=SAME_ROOT)
 
 
 # Every kind of load but an axial tip force: with MIXED_LOADS' compressive 0.05 N on tube 1 the
@@ -274,10 +270,10 @@ def test_one_compact_graph_of_z_q_w_p(table2):
     assert large.graph.size2_out("states") == 1 + large.n_segments * 40
 
 
-def test_design_vector_is_an_input(table2):
+def test_design_vector_is_an_input(table2, demo_actuation, table3_loads):
     other = cc.Robot(tuple(cc.Tube(t.inner_diameter, t.outer_diameter, t.straight_length, t.curved_length,
                                    0.8 * t.precurvature, t.youngs_modulus, t.shear_modulus) for t in table2.tubes))
-    actuation, loads = cc.presets.demo_actuation(), cc.presets.table3_loads().scaled(0.25)
+    actuation, loads = demo_actuation, table3_loads.scaled(0.25)
     via_input = _model(table2, 5, 2).solve(actuation, loads, robot=other)
     rebuilt = PCSModel(other, pieces_per_section=5, order=2).solve(actuation, loads)
     assert via_input.converged and rebuilt.converged

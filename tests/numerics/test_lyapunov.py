@@ -6,12 +6,9 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.numerics.lyapunov import LyapunovSettings
 
+from ..conftest import SAME_ROOT
+
 TIGHT = LyapunovSettings(torsion_tolerance=1e-10, position_tolerance=1e-11, max_iter=3000)
-
-
-@pytest.fixture(scope="module")
-def table2():
-    return cc.presets.table2()
 
 
 @pytest.fixture(scope="module")
@@ -25,25 +22,25 @@ def shooting_model(table2):
 
 
 @pytest.mark.parametrize("scale", (0.1, 0.5))
-def test_converged_loop_reaches_the_newton_solution(paper_model, shooting_model, scale):
-    actuation, loads = cc.presets.demo_actuation(), cc.presets.table3_loads().scaled(scale)
+def test_converged_loop_reaches_the_newton_solution(paper_model, shooting_model, scale, demo_actuation, table3_loads):
+    actuation, loads = demo_actuation, table3_loads.scaled(scale)
     newton = paper_model.solve(actuation, loads)
     loop = paper_model.solve(actuation, loads, solver="lyapunov")
     print(f"\nTable 3 x {scale}: Lyapunov {loop.iterations} iterations, {loop.solve_time_s:.3f} s; "
           f"Newton {newton.iterations} iterations ({newton.strategy}), {newton.solve_time_s:.3f} s")
     assert newton.converged and loop.converged and loop.strategy == "lyapunov"
     assert 0 < loop.iterations <= TIGHT.max_iter
-    np.testing.assert_allclose(loop.backbone, newton.backbone, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(loop.backbone, newton.backbone, rtol=0, atol=SAME_ROOT)
     shooting = shooting_model.solve(actuation, loads)
-    np.testing.assert_allclose(loop.tip_position, shooting.tip_position, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(loop.tip_position, shooting.tip_position, rtol=0, atol=SAME_ROOT)
 
 
 @pytest.mark.parametrize("position_tolerance", (1e-6, None))
-def test_paper_criterion_stops_below_the_torsion_threshold(table2, position_tolerance):
+def test_paper_criterion_stops_below_the_torsion_threshold(table2, position_tolerance, demo_actuation, table3_loads):
     settings = LyapunovSettings(position_tolerance=position_tolerance)
     model = cc.PCSModel(table2, pieces_per_section=5, formulation="paper", solver="lyapunov", lyapunov_settings=settings)
     assert model.lyapunov_settings.torsion_tolerance == 0.1
-    solution = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads().scaled(0.5))
+    solution = model.solve(demo_actuation, table3_loads.scaled(0.5))
     print(f"\n||tau_L - tau_w|| < 0.1 1/m, position tolerance {position_tolerance}: {solution.iterations} iterations")
     assert solution.converged and solution.strategy == "lyapunov"
     error = solution.extras["distal_torsion"] - solution.extras["distal_torsion_target"]
@@ -53,10 +50,11 @@ def test_paper_criterion_stops_below_the_torsion_threshold(table2, position_tole
         assert np.max(np.abs(fed_back - solution.extras["corner_positions"].T)) < position_tolerance
 
 
-def test_converged_loop_is_an_equilibrium_of_the_shooting_formulation(paper_model, shooting_model, table2):
+def test_converged_loop_is_an_equilibrium_of_the_shooting_formulation(paper_model, shooting_model, table2, demo_actuation,
+                                                                       table3_loads):
     """Under the full Table 3 load the loop (from the paper's PCC start) may settle on another
     equilibrium than continuation-Newton; whatever it reaches must solve the same equations."""
-    actuation, loads = cc.presets.demo_actuation(), cc.presets.table3_loads()
+    actuation, loads = demo_actuation, table3_loads
     loop = paper_model.solve(actuation, loads, solver="lyapunov")
     assert loop.converged
     q, w, p = paper_model.encode(actuation, loads)
@@ -68,18 +66,18 @@ def test_converged_loop_is_an_equilibrium_of_the_shooting_formulation(paper_mode
     assert np.max(np.abs(residual)) < 1e-8
 
 
-def test_loop_says_so_when_it_does_not_converge(table2):
+def test_loop_says_so_when_it_does_not_converge(table2, demo_actuation, table3_loads):
     settings = LyapunovSettings(torsion_tolerance=1e-12, position_tolerance=1e-14, max_iter=3)
     model = cc.PCSModel(table2, pieces_per_section=5, formulation="paper", lyapunov_settings=settings)
-    solution = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads(), solver="lyapunov")
+    solution = model.solve(demo_actuation, table3_loads, solver="lyapunov")
     assert not solution.converged
     assert solution.iterations == 3
     assert solution.residual_norm > 1e-12
 
 
-def test_torsional_jacobian_is_the_total_derivative(paper_model):
+def test_torsional_jacobian_is_the_total_derivative(paper_model, demo_actuation, table3_loads):
     """T (eq. 34) equals the derivative of tau_L along the P fixed point, by finite differences."""
-    actuation, loads = cc.presets.demo_actuation(), cc.presets.table3_loads().scaled(0.5)
+    actuation, loads = demo_actuation, table3_loads.scaled(0.5)
     solution = paper_model.solve(actuation, loads)
     q, w, p = paper_model.encode(actuation, loads)
     solver = paper_model.lyapunov_solver
@@ -120,8 +118,8 @@ def test_bad_settings_are_value_errors(kwargs, field):
         LyapunovSettings(**kwargs)
 
 
-def test_lyapunov_needs_the_paper_formulation(table2, shooting_model):
+def test_lyapunov_needs_the_paper_formulation(table2, shooting_model, demo_actuation):
     with pytest.raises(ValueError, match="formulation"):
-        shooting_model.solve(cc.presets.demo_actuation(), solver="lyapunov")
+        shooting_model.solve(demo_actuation, solver="lyapunov")
     with pytest.raises(ValueError, match="formulation"):
         shooting_model.lyapunov_solver

@@ -10,12 +10,12 @@ from ctr_casadi.cli import main
 
 
 @pytest.fixture(scope="module")
-def model():
-    return cc.CosseratModel(cc.presets.table2(), steps_per_segment=20)
+def model(table2):
+    return cc.CosseratModel(table2, steps_per_segment=20)
 
 
-def test_a_poor_warm_guess_falls_back_to_a_cold_continuation(model):
-    actuation = cc.presets.demo_actuation()
+def test_a_poor_warm_guess_falls_back_to_a_cold_continuation(model, demo_actuation):
+    actuation = demo_actuation
     other = model.solve(actuation, cc.Loads(tip_forces={0: (0.0, 1.0, 0.0)}))
     assert other.converged
     loads = cc.Loads(tip_forces={0: (1.0, 0.0, 0.0)})
@@ -26,18 +26,18 @@ def test_a_poor_warm_guess_falls_back_to_a_cold_continuation(model):
     np.testing.assert_allclose(warm.tip_position, cold.tip_position, atol=1e-10)
 
 
-def test_continuation_off_means_direct_newton_only():
-    model = cc.CosseratModel(cc.presets.table2(), steps_per_segment=10,
+def test_continuation_off_means_direct_newton_only(table2, demo_actuation, table3_loads):
+    model = cc.CosseratModel(table2, steps_per_segment=10,
                              settings=cc.SolverSettings(continuation=False, max_iter=3))
-    sol = model.solve(cc.presets.demo_actuation(), cc.presets.table3_loads())
+    sol = model.solve(demo_actuation, table3_loads)
     assert sol.strategy in ("newton", "failed")
     assert sol.iterations <= 3
 
 
-def test_load_continuation_keeps_point_force_locations(model):
+def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
     """A point force at the robot tip and the same force as a tip force are one problem: the
     continuation must ramp the force, not slide its location in from s = 0."""
-    actuation = cc.presets.demo_actuation()
+    actuation = demo_actuation
     tip = model.solve(actuation, cc.Loads(tip_forces={0: (0.6, 0.0, 0.0)}))
     point = model.solve(actuation, cc.Loads(point_forces=[(0.145, (0.6, 0.0, 0.0))]))
     assert tip.converged and point.converged
@@ -45,8 +45,8 @@ def test_load_continuation_keeps_point_force_locations(model):
     assert point.iterations == tip.iterations
 
 
-def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys):
-    sol = model.solve(cc.presets.demo_actuation(), cc.Loads(tip_forces={0: (5.0, 0.0, 0.0)}))
+def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys, demo_actuation):
+    sol = model.solve(demo_actuation, cc.Loads(tip_forces={0: (5.0, 0.0, 0.0)}))
     assert not sol.converged and sol.strategy == "failed"
     assert np.isfinite(sol.residual_norm) and sol.residual_norm > model.settings.tolerance
     assert np.all(np.isfinite(sol.backbone)) and np.all(np.isfinite(sol.unknowns))
@@ -57,13 +57,13 @@ def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys):
     assert out["converged"] is False
 
 
-def test_load_number():
-    model = cc.CosseratModel(cc.presets.table2(), steps_per_segment=5)
-    actuation = cc.presets.demo_actuation()
+def test_load_number(table2, demo_actuation):
+    model = cc.CosseratModel(table2, steps_per_segment=5)
+    actuation = demo_actuation
     assert model.load_number(actuation, None) == 0.0
     # A force at s = 0 acts on the base plate: it bends nothing.
     assert model.load_number(actuation, cc.Loads(point_forces=[(0.0, (1.0, 0, 0))])) == 0.0
-    ei = cc.presets.table2().tubes[0].bending_stiffness
+    ei = table2.tubes[0].bending_stiffness
     assert model.load_number(actuation, cc.Loads(tip_forces={0: (0.3, 0.4, 0)})) == pytest.approx(0.5 * 0.145**2 / ei)
 
 
@@ -83,11 +83,11 @@ def test_invalid_settings(kwargs, message):
         cc.SolverSettings(**kwargs)
 
 
-def test_load_continuation_through_a_fast_stretch_of_the_path():
+def test_load_continuation_through_a_fast_stretch_of_the_path(table5):
     """Table 5 robot at 140 deg relative rotation under a 5 g tip weight: the torsions change fast
     partway through the load ramp (a near-fold). A secant-distance acceptance test once stalled
     there; the continuation must get through and stay on the branch of the unloaded robot."""
-    model = cc.CosseratModel(cc.presets.table5(), steps_per_segment=20)
+    model = cc.CosseratModel(table5, steps_per_segment=20)
     actuation = cc.Actuation((2.443460952792061, 0.0), (0.165, 0.105))
     unloaded = model.solve(actuation)
     loaded = model.solve(actuation, cc.Loads(tip_forces={0: (0.0, -0.005 * 9.81, 0.0)}))

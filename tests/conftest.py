@@ -1,0 +1,82 @@
+"""Shared fixtures and tolerances of the suite.
+
+The fixtures are the paper's robots and configurations every layer's tests use, and the models
+more than one test module solves on, built once per session (building a graph is most of a small
+test's time; no test changes a shared model). Closed-form references are not here: they live in
+``tests/references.py`` only. Import a tolerance as ``from tests.conftest import ROUND_OFF`` (or
+relatively).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import ctr_casadi as cc
+
+# --- tolerances ------------------------------------------------------------------------------
+#: Round-off: one quantity computed by two sequences of floating-point operations (a CasADi graph
+#: and numpy, a sum in another order) agrees to a few ulp of its scale. Relative to O(1) values
+#: (or as an absolute tolerance in m and N on robots of ~0.1 m and ~0.1 N); far above 1e-16,
+#: far below any physical term the tests check (the smallest, a tube's weight over 1 mm, ~6e-6 N).
+ROUND_OFF = 1e-12
+
+#: PCS and PCC pieces are exact arcs (matrix exponentials in closed form), so against the
+#: closed-form chain of arcs in tests/references.py only round-off separates them [m, rad].
+EXACT_ARC = 1e-12
+
+#: Two solves of one equilibrium, each converged to the default solver tolerance (max-abs residual
+#: 1e-9, residuals in m and 1/m), agree in position and shape to about that tolerance [m].
+SAME_ROOT = 1e-9
+
+#: Solver settings for finite differences and convergence orders: the residual (1e-12) must be far
+#: below the differences the test measures (central differences with h = 1e-6, RK4 tip changes
+#: between step counts of ~1e-10 m), or the solver's own error would be measured.
+TIGHT_SOLVER = cc.SolverSettings(tolerance=1e-12)
+
+
+# --- robots, actuations, loads (frozen dataclasses: safe to share) -------------------------
+@pytest.fixture(scope="session")
+def table2():
+    """The paper's three-tube simulation robot (Table 2)."""
+    return cc.presets.table2()
+
+
+@pytest.fixture(scope="session")
+def table5():
+    """The paper's two-tube experimental robot (Table 5)."""
+    return cc.presets.table5()
+
+
+@pytest.fixture(scope="session")
+def demo_actuation():
+    """alpha = (0, pi/2, pi), beta = (0.12, 0.07, 0.06) m on the Table 2 robot (the README demo)."""
+    return cc.presets.demo_actuation()
+
+
+@pytest.fixture(scope="session")
+def table3_loads():
+    """The Table 3 tip forces on the three tubes of the Table 2 robot."""
+    return cc.presets.table3_loads()
+
+
+# --- models shared by several test modules -------------------------------------------------
+@pytest.fixture(scope="session")
+def table2_cosserat(table2):
+    """Cosserat model of the Table 2 robot, 40 RK4 steps per segment (~1e-12 m truncation on the
+    unloaded arcs), default solver settings."""
+    return cc.CosseratModel(table2, steps_per_segment=40)
+
+
+@pytest.fixture(scope="session")
+def table5_cosserat(table5):
+    """Coarse Cosserat model of the Table 5 robot, 10 RK4 steps per segment: the paths, Rerun
+    recordings and figures test what is done with shapes, not their accuracy."""
+    return cc.CosseratModel(table5, steps_per_segment=10)
+
+
+# --- generated code ------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def build_dir(tmp_path_factory):
+    """One folder for generated C per session, under pytest's base temp folder: test modules that
+    build the same library share it (the build cache is keyed by the generated code)."""
+    return tmp_path_factory.getbasetemp() / "ctr_casadi_build"
