@@ -1,5 +1,6 @@
-"""Actuator paths: the Table 6 presets, warm-started path following, snap detection, CSV output
-and the ``path`` subcommand."""
+"""Actuator paths: the path-length metric, warm-started path following, snap detection and CSV
+output. (The Table 6 presets are tested in description/test_presets.py, the ``path`` subcommand in
+cli/test_cli.py.)"""
 
 import csv
 import math
@@ -8,9 +9,8 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.cli import main
 from ctr_casadi.apps.paths import path_lengths
-from ctr_casadi.description.presets import TABLE6, table6_path
+from ctr_casadi.description.presets import table6_path
 
 from ..conftest import SAME_ROOT
 
@@ -25,47 +25,7 @@ def warm_result(table5_cosserat, path3):
     return cc.follow_path(table5_cosserat, path3)
 
 
-# --- Table 6 conversion -------------------------------------------------------------------
-def test_table6_paths_start_end_and_sample_counts(table5):
-    # samples after the start = max over actuators of ceil(|end - start| / |increment|)
-    expected_samples = {1: 360, 2: 360, 3: 113, 4: 338}
-    for k, (d1e, d2e, _, _, a1e, a2e, _, _) in TABLE6.items():
-        acts = cc.presets.table6_path(k)
-        assert len(acts) == expected_samples[k] + 1
-        np.testing.assert_array_equal(acts[0].q, [0.0, 0.0, 0.195, 0.115])
-        np.testing.assert_allclose(acts[-1].q, [math.radians(a1e), math.radians(a2e), d1e / 1e3, d2e / 1e3],
-                                   rtol=0, atol=1e-15)
-        for a in acts:
-            a.validate_for(table5)  # every sample is a valid actuation of the Table 5 robot
-
-
-def test_table6_increments_follow_the_documented_signs():
-    # path 3: dD = (0.6, -0.3) mm are insertion steps, so beta moves by (-0.6, +0.3) mm
-    acts = cc.presets.table6_path(3)
-    np.testing.assert_allclose(acts[1].q - acts[0].q,
-                               [math.radians(0.8), math.radians(-0.8), -0.6e-3, 0.3e-3], rtol=1e-12, atol=1e-15)
-    # path 1: beta_2 reaches its end 110 mm after 25 samples and then stays there
-    acts = cc.presets.table6_path(1)
-    assert acts[25].beta[1] == pytest.approx(0.110, abs=1e-15)
-    assert acts[26].beta[1] == acts[25].beta[1]
-    assert acts[26].alpha[0] > acts[25].alpha[0]
-
-
-def test_table6_stride_keeps_start_and_end():
-    full = table6_path(3)
-    strided = table6_path(3, stride=6)
-    assert len(strided) == 20
-    np.testing.assert_array_equal(strided[0].q, full[0].q)
-    np.testing.assert_array_equal(strided[-1].q, full[-1].q)
-    np.testing.assert_array_equal(strided[1].q, full[6].q)
-
-
-@pytest.mark.parametrize("k, stride", [(0, 1), (5, 1), (1.5, 1), (1, 0), (1, 2.5)])
-def test_table6_bad_arguments(k, stride):
-    with pytest.raises(ValueError):
-        table6_path(k, stride=stride)
-
-
+# --- path length -------------------------------------------------------------------------
 def test_path_length_metric():
     acts = [cc.Actuation((0, 0), (0.2, 0.1)), cc.Actuation((0, 0), (0.197, 0.1)), cc.Actuation((0.1, 0), (0.197, 0.1))]
     np.testing.assert_allclose(path_lengths(acts, rotation_length=0.01), [0.0, 0.003, 0.003 + 0.001], rtol=1e-12)
@@ -169,38 +129,6 @@ def test_csv_has_one_row_per_step(warm_result, tmp_path):
     tips = np.array([[float(r["tip_x"]), float(r["tip_y"]), float(r["tip_z"])] for r in rows])
     np.testing.assert_array_equal(tips, warm_result.tip_positions)
     assert all(r["converged"] == "1" for r in rows)
-
-
-# --- command line -------------------------------------------------------------------------
-def test_cli_path_writes_rrd_csv_and_plot(tmp_path, capsys):
-    rrd, png, table = tmp_path / "p.rrd", tmp_path / "p.png", tmp_path / "p.csv"
-    code = main(["path", "--preset", "table6-3", "--steps", "10", "--stride", "4",
-                 "--rerun", str(rrd), "--plot", str(png), "--csv", str(table)])
-    out = capsys.readouterr()
-    assert code == 0
-    assert "30 steps" in out.out and "30 converged" in out.out
-    assert "[" in out.err and "30/30" in out.err  # the progress bar, on stderr
-    for path in (rrd, png, table):
-        assert path.stat().st_size > 0
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-@pytest.mark.parametrize(
-    "argv, field",
-    [
-        (["path", "--preset", "table6-9"], "Table 6 path"),
-        (["path", "--preset", "table7-1"], "--preset"),
-        (["path", "--preset", "table6-1", "--rerun", "out.txt"], "--rerun"),
-        (["path", "--preset", "table6-1", "--plot", "out.jpg"], "--plot"),
-        (["path", "--preset", "table6-1", "--stride", "0"], "stride"),
-        (["path", "--preset", "table6-1", "--rerun-grpc-port", "9000"], "--rerun-serve"),
-    ],
-)
-def test_cli_path_bad_input_is_one_line(argv, field, capsys):
-    code = main(argv)
-    err = capsys.readouterr().err
-    assert code == 2
-    assert len(err.strip().splitlines()) == 1 and field in err
 
 
 def test_cold_start_onto_the_unstable_branch_flips_the_determinant():

@@ -1,7 +1,6 @@
 """Rerun logging: write a solve and a 20-step path to .rrd files, read them back and compare with
 the solutions."""
 
-import argparse
 from collections import defaultdict
 
 import numpy as np
@@ -11,7 +10,6 @@ import rerun as rr
 
 import ctr_casadi as cc
 from ctr_casadi.apps.rerun_logging import TUBE_COLORS, RerunLogger, RerunSink
-from ctr_casadi.cli.arguments import add_rerun_arguments, sink_from_args
 
 
 def read_rrd(path):
@@ -154,20 +152,6 @@ def test_loggers_do_not_share_state(table5, table5_cosserat, tmp_path):
     assert "/robot/tube_0" in read_rrd(tmp_path / "a.rrd")
     assert "/robot/tube_0" not in read_rrd(tmp_path / "b.rrd")
     assert first.recording.get_recording_id() != second.recording.get_recording_id()
-
-
-def test_sink_arguments():
-    parser = argparse.ArgumentParser()
-    add_rerun_arguments(parser)
-    assert sink_from_args(parser.parse_args([])) is None
-    assert sink_from_args(parser.parse_args(["--rerun", "x.rrd"])) == RerunSink.save("x.rrd")
-    assert sink_from_args(parser.parse_args(["--rerun-spawn"])).kind == "spawn"
-    served = sink_from_args(parser.parse_args(["--rerun-serve", "--rerun-grpc-port", "9877"]))
-    assert (served.kind, served.grpc_port) == ("serve", 9877)
-    with pytest.raises(SystemExit):  # mutually exclusive
-        parser.parse_args(["--rerun", "x.rrd", "--rerun-spawn"])
-    with pytest.raises(ValueError, match="--rerun"):
-        sink_from_args(parser.parse_args(["--rerun", "x.txt"]))
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,5 @@
-"""The ctr-casadi command line: JSON output, and one clear line for bad input."""
+"""The ctr-casadi command line: JSON output, the ``path`` subcommand's outputs, and one clear line
+for bad input."""
 
 import json
 import subprocess
@@ -73,3 +74,34 @@ def test_demo_writes_plot_and_converges(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "converged      True" in out and "pcs            tip error" in out
     assert plot.stat().st_size > 10_000
+
+
+def test_cli_path_writes_rrd_csv_and_plot(tmp_path, capsys):
+    rrd, png, table = tmp_path / "p.rrd", tmp_path / "p.png", tmp_path / "p.csv"
+    code = main(["path", "--preset", "table6-3", "--steps", "10", "--stride", "4",
+                 "--rerun", str(rrd), "--plot", str(png), "--csv", str(table)])
+    out = capsys.readouterr()
+    assert code == 0
+    assert "30 steps" in out.out and "30 converged" in out.out
+    assert "[" in out.err and "30/30" in out.err  # the progress bar, on stderr
+    for path in (rrd, png, table):
+        assert path.stat().st_size > 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "argv, field",
+    [
+        (["path", "--preset", "table6-9"], "Table 6 path"),
+        (["path", "--preset", "table7-1"], "--preset"),
+        (["path", "--preset", "table6-1", "--rerun", "out.txt"], "--rerun"),
+        (["path", "--preset", "table6-1", "--plot", "out.jpg"], "--plot"),
+        (["path", "--preset", "table6-1", "--stride", "0"], "stride"),
+        (["path", "--preset", "table6-1", "--rerun-grpc-port", "9000"], "--rerun-serve"),
+    ],
+)
+def test_cli_path_bad_input_is_one_line(argv, field, capsys):
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and field in err

@@ -1,12 +1,9 @@
-"""Robot description and load validation: every invalid input is a ValueError naming the field."""
+"""Robot description and load validation: every invalid input is a ValueError naming the field.
+(The presets are tested in test_presets.py, the load vector's layout in layout/test_vectors.py.)"""
 
-import math
-
-import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.layout.vectors import LoadVector
 
 MM = 1e-3
 
@@ -20,24 +17,8 @@ def tube(**overrides):
     return cc.Tube(**values)
 
 
-def test_presets_are_in_si_units(table2, table5):
-    robot = table2
-    assert robot.n_tubes == 3
-    inner = robot.tubes[0]
-    assert inner.inner_diameter == pytest.approx(0.385e-3)
-    assert inner.outer_diameter == pytest.approx(0.515e-3)
-    assert inner.straight_length == pytest.approx(0.165)
-    assert inner.curved_length == pytest.approx(0.100)
-    assert inner.youngs_modulus == pytest.approx(70e9)
-    assert inner.shear_modulus == pytest.approx(26.31e9)
-    assert inner.second_moment == pytest.approx(math.pi * (0.515e-3**4 - 0.385e-3**4) / 64)
-    assert inner.torsional_stiffness == pytest.approx(2 * 26.31e9 * inner.second_moment)
-    assert table5.n_tubes == 2
-
-
 def test_design_vector_round_trip(table2):
-    robot = table2
-    assert cc.Robot.from_design_vector(robot.design_vector()) == robot
+    assert cc.Robot.from_design_vector(table2.design_vector()) == table2
 
 
 @pytest.mark.parametrize(
@@ -73,9 +54,7 @@ def test_tubes_must_nest():
 
 
 def test_actuation_rules(table2, demo_actuation):
-    robot = table2
-    good = demo_actuation
-    good.validate_for(robot)
+    demo_actuation.validate_for(table2)
     cases = [
         (cc.Actuation((0, 0), (0.1, 0.05)), "alpha must have length 3"),
         (cc.Actuation((0, 0, 0), (0.12, 0.13, 0.06)), "beta must be non-increasing"),
@@ -85,7 +64,7 @@ def test_actuation_rules(table2, demo_actuation):
     ]
     for actuation, message in cases:
         with pytest.raises(ValueError, match=message):
-            actuation.validate_for(robot)
+            actuation.validate_for(table2)
     with pytest.raises(ValueError, match="beta must have length 3"):
         cc.Actuation((0, 0, 0), (0.1, 0.05))
     with pytest.raises(ValueError, match="alpha"):
@@ -95,14 +74,12 @@ def test_actuation_rules(table2, demo_actuation):
 
 
 def test_load_rules(table2, demo_actuation):
-    robot = table2
-    actuation = demo_actuation
     with pytest.raises(ValueError, match="tip_forces names tube 3"):
-        cc.Loads(tip_forces={3: (0, 0, 1)}).validate_for(robot, actuation)
+        cc.Loads(tip_forces={3: (0, 0, 1)}).validate_for(table2, demo_actuation)
     with pytest.raises(ValueError, match="point_forces.*outside the exposed robot"):
-        cc.Loads(point_forces=[(0.2, (0, 0, 1))]).validate_for(robot, actuation)
+        cc.Loads(point_forces=[(0.2, (0, 0, 1))]).validate_for(table2, demo_actuation)
     with pytest.raises(ValueError, match="point_forces.*outside the exposed robot"):
-        cc.Loads(point_forces=[(-0.01, (0, 0, 1))]).validate_for(robot, actuation)
+        cc.Loads(point_forces=[(-0.01, (0, 0, 1))]).validate_for(table2, demo_actuation)
     with pytest.raises(ValueError, match="tip_moment"):
         cc.Loads(tip_moment=(0, float("nan"), 0))
     with pytest.raises(ValueError, match="distributed_force must have length 3"):
@@ -111,22 +88,6 @@ def test_load_rules(table2, demo_actuation):
         cc.Loads(gravity=(0, 0, float("inf")))
     with pytest.raises(ValueError, match="tip_forces keys"):
         cc.Loads(tip_forces={"a": (0, 0, 1)})
-
-
-def test_load_vector_layout():
-    loads = cc.Loads(
-        tip_forces={1: (1, 2, 3)}, tip_moment=(4, 5, 6), point_forces=[(0.05, (7, 8, 9))],
-        distributed_force=(10, 11, 12), gravity=(13, 14, 15),
-    )
-    w = LoadVector(3, 2).encode(loads)
-    assert w.shape == (3 * 3 + 3 + 8 + 6,)
-    np.testing.assert_array_equal(w[3:6], [1, 2, 3])
-    np.testing.assert_array_equal(w[9:12], [4, 5, 6])
-    np.testing.assert_array_equal(w[12:16], [0.05, 7, 8, 9])
-    np.testing.assert_array_equal(w[16:20], 0)
-    np.testing.assert_array_equal(w[20:], [10, 11, 12, 13, 14, 15])
-    with pytest.raises(ValueError, match="point_force_slots"):
-        LoadVector(3, 0).encode(loads)
 
 
 @pytest.mark.parametrize(
