@@ -169,7 +169,7 @@ def test_distributed_load_and_gravity_balance(table2):
     assert sol.converged
     q, w, p = model.encode(actuation, loads)
     states = np.asarray(model.graph.call({"z": sol.unknowns, "q": q, "w": w, "p": p})["states"])
-    s, pos = states[0], states[1:4].T
+    s, pos = states[model.state_layout.arc_length].ravel(), states[model.state_layout.position].T
     tips = actuation.tip_arc_lengths(table2)
     mass = np.array([t.area * t.density for t in table2.tubes])
     moment = np.zeros(3)
