@@ -12,17 +12,43 @@ def transition_points(robot, actuation) -> np.ndarray:
     return np.unique(np.concatenate([[0.0], tips, starts]))
 
 
+def tubes_at(robot, actuation, s: float):
+    """(present, curved) at arc length s: tube i exists there (s < l_i) and is in its curved part
+    (s > Ls_i - beta_i), as boolean arrays over the tubes."""
+    present = actuation.tip_arc_lengths(robot) > s
+    curved = np.array([s > t.straight_length - beta for t, beta in zip(robot.tubes, actuation.beta)])
+    return present, curved
+
+
+def internal_force(robot, actuation, loads, s: float) -> np.ndarray:
+    """Internal force n(s) [N], base frame, of the robot in any shape: the sum of every force
+    applied beyond s (global force balance of the part beyond s). Tip forces act at l_i, point
+    forces at their s_k (one at s itself is not beyond it), the distributed force on (s, l_1] and
+    each tube's weight rho_i A_i g on (s, l_i]."""
+    tips = actuation.tip_arc_lengths(robot)
+    force = np.zeros(3)
+    for tube, f in loads.tip_forces.items():
+        if tips[tube] > s:
+            force += f
+    for position, f in loads.point_forces:
+        if position > s:
+            force += f
+    if loads.distributed_force is not None:
+        force += np.asarray(loads.distributed_force) * max(tips[0] - s, 0.0)
+    if loads.gravity is not None:
+        for tube, tip in zip(robot.tubes, tips):
+            force += tube.area * tube.density * np.asarray(loads.gravity) * max(tip - s, 0.0)
+    return force
+
+
 def section_curvatures(robot, actuation):
     """[(start, end, curvature)] of the unloaded robot with all alpha equal: in each section the
     curvature is the bending-stiffness-weighted mean of the precurvatures present."""
-    tips = actuation.tip_arc_lengths(robot)
     points = transition_points(robot, actuation)
     sections = []
     for a, b in zip(points[:-1], points[1:]):
-        mid = 0.5 * (a + b)
         ei = np.array([t.bending_stiffness for t in robot.tubes])
-        present = tips > mid
-        curved = np.array([mid > t.straight_length - beta for t, beta in zip(robot.tubes, actuation.beta)])
+        present, curved = tubes_at(robot, actuation, 0.5 * (a + b))
         kappa = np.array([t.precurvature for t in robot.tubes]) * curved
         sections.append((a, b, float(np.sum(ei * kappa * present) / np.sum(ei * present))))
     return sections
@@ -125,15 +151,12 @@ def torsionally_rigid_chain(robot, actuation) -> dict:
     """Tip pose of the unloaded, torsionally rigid robot (theta_i = alpha_i): each section is an arc
     whose curvature vector is the bending-stiffness-weighted mean of the precurvature vectors
     present, u = sum EI_i k_i [-sin a_i, cos a_i, 0] / sum EI_i (the PCC model of the paper)."""
-    tips = actuation.tip_arc_lengths(robot)
     points = transition_points(robot, actuation)
     ei = np.array([t.bending_stiffness for t in robot.tubes])
     alpha = np.asarray(actuation.alpha)
     rotation, position = np.eye(3), np.zeros(3)
     for a, b in zip(points[:-1], points[1:]):
-        mid = 0.5 * (a + b)
-        present = tips > mid
-        curved = np.array([mid > t.straight_length - beta for t, beta in zip(robot.tubes, actuation.beta)])
+        present, curved = tubes_at(robot, actuation, 0.5 * (a + b))
         kappa = np.array([t.precurvature for t in robot.tubes]) * curved * present
         u = np.array([np.sum(ei * kappa * -np.sin(alpha)), np.sum(ei * kappa * np.cos(alpha)), 0.0])
         u /= np.sum(ei * present)
