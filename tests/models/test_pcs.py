@@ -200,11 +200,15 @@ def test_paper_formulation_starts_from_the_pcc_corners(table2, demo_actuation, t
 
 
 # --- accuracy against Cosserat -----------------------------------------------------------
+# The tests of the accuracy set share ~17 CPU s of fixtures (24 Cosserat references at 80 steps
+# per segment, 8 PCS models over them): whichever runs first pays, so all are slow.
+@pytest.mark.slow
 def test_reference_set_converged(reference_set):
     assert len(reference_set) >= 20
     assert all(reference.converged for _, _, reference in reference_set)
 
 
+@pytest.mark.slow
 def test_accuracy_table_and_observed_orders(error_table):
     print(f"\nJ_e [% of l_1] vs Cosserat (80 steps/segment), {len(error_table[1, 5])} Table-2 cases")
     print("order pieces   mean      max    order(mean)")
@@ -219,6 +223,7 @@ def test_accuracy_table_and_observed_orders(error_table):
             assert abs(observed - order) < 0.2, (order, coarse, observed)
 
 
+@pytest.mark.slow
 def test_accuracy_targets(error_table):
     assert error_table[2, 5].mean() <= 0.5
     assert error_table[2, 5].max() <= 1.5
@@ -226,6 +231,7 @@ def test_accuracy_targets(error_table):
     assert 1.0 <= error_table[1, 5].mean() <= 8.0
 
 
+@pytest.mark.slow
 def test_default_solve_finds_the_same_equilibrium_as_the_warm_start(table2, reference_set):
     model = _model(table2, 10, 2)
     for actuation, loads, reference in reference_set[:4]:

@@ -75,6 +75,7 @@ def test_loop_says_so_when_it_does_not_converge(table2, demo_actuation, table3_l
     assert solution.residual_norm > 1e-12
 
 
+@pytest.mark.slow  # ~20 CPU s: 6 x 30 chord iterations of the paper formulation
 def test_torsional_jacobian_is_the_total_derivative(paper_model, demo_actuation, table3_loads):
     """T (eq. 34) equals the derivative of tau_L along the P fixed point, by finite differences."""
     actuation, loads = demo_actuation, table3_loads.scaled(0.5)

@@ -11,6 +11,9 @@ import pytest
 
 from studies.common import read_csv
 
+# Each study's quick run took 20 s to 4 min here (IPOPT, a Dask cluster, many solves).
+pytestmark = pytest.mark.slow
+
 
 def _run(module, tmp_path, *extra):
     out = tmp_path / module.NAME
