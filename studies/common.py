@@ -95,6 +95,7 @@ def write_table(rows: Sequence[dict], path_stem: Path, columns: Sequence[str] | 
     for row in rows:
         lines.append("| " + " | ".join(_cell(row.get(key, "")) for key in columns) + " |")
     md_path.write_text("\n".join(lines) + "\n")
+    print(f"wrote {csv_path} and {md_path.name}")
     return csv_path, md_path
 
 
@@ -136,16 +137,20 @@ def random_table2_configurations(count: int, seed: int = 0) -> list[cc.Actuation
 
 def box_plot(groups: dict, path: Path, ylabel: str, title: str, reference_lines: dict | None = None,
              log_scale: bool = False) -> Path:
-    """Box plots of ``groups`` {label: values}; ``reference_lines`` {label: value} drawn dashed."""
-    import matplotlib
+    """Box plots of ``groups`` {label: values}; ``reference_lines`` {label: value} drawn dashed.
+    Long or many labels are slanted so that they never run together."""
+    from ctr_casadi.apps.figures import new_figure, save_figure, wrap_title
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(max(5.0, 0.6 * len(groups) + 2), 4.0))
     labels = list(groups)
-    ax.boxplot([np.asarray(groups[k], dtype=float) for k in labels])
-    ax.set_xticks(range(1, len(labels) + 1), labels, rotation=30 if len(labels) > 6 else 0, ha="right" if len(labels) > 6 else "center")
+    values = [np.asarray(groups[k], dtype=float) for k in labels]
+    fig = new_figure(max(5.0, 0.75 * len(labels) + 2.5), 4.5)
+    ax = fig.add_subplot()
+    ax.boxplot(values)
+    slanted = len(labels) > 4 or max(len(str(label)) for label in labels) > 10
+    # n under each box: the values actually drawn (a solve that did not converge is left out)
+    ticks = [f"{label} (n={len(v)})" if slanted else f"{label}\n(n={len(v)})" for label, v in zip(labels, values)]
+    ax.set_xticks(range(1, len(labels) + 1), ticks, rotation=35 if slanted else 0,
+                  ha="right" if slanted else "center", fontsize=8)
     for k, (label, value) in enumerate((reference_lines or {}).items()):
         ax.axhline(value, linestyle="--", color=f"C{k + 1}", label=label)
     if reference_lines:
@@ -153,11 +158,10 @@ def box_plot(groups: dict, path: Path, ylabel: str, title: str, reference_lines:
     if log_scale:
         ax.set_yscale("log")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(wrap_title(title, 70), fontsize=10)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path)
+    print(f"wrote {path}")
     return Path(path)
 
 

@@ -50,7 +50,7 @@ def main(argv=None) -> dict:
             labels = ["PCC"] + [f"order {order}, N={p}" for p in pieces_list]
             box_plot({label: [r["je_percent"] for r in pcs_rows if r["model"] == label and r["converged"]] for label in labels},
                      args.output / f"{figure}_je_order{order}.png", "J_e vs Cosserat [% of l_1]",
-                     f"{figure}: J_e against pieces per section (order {order}, {len(configurations)} configurations)",
+                     f"{figure}: J_e against pieces per section (order {order}; {len(configurations)} configurations, n = converged solves per box)",
                      log_scale=True)
             box_plot({label: [1e3 * r["solve_time_s"] for r in pcs_rows if r["model"] == label and r["converged"]] for label in labels},
                      args.output / f"{figure}_time_order{order}.png", "solve time [ms]",
