@@ -56,8 +56,8 @@ STOPPING_RULE = (
 def _arguments(parser) -> None:
     parser.add_argument("--targets", type=int, default=None, help="number of targets (default 8, quick 4)")
     parser.add_argument("--target-set", choices=[t for t in TARGET_SETS if t != "corridor"], default="ring")
-    parser.add_argument("--pieces", type=int, default=None, help="PCS pieces per section (default 5, quick 2)")
-    parser.add_argument("--threads", type=int, default=1, help="threads of the kernels' map over targets")
+    parser.add_argument("--pieces", type=int, default=None, help="PCS pieces per section (default 7, quick 2)")
+    parser.add_argument("--threads", type=int, default=2, help="threads of the kernels' map over targets (default 2)")
     parser.add_argument("--hessian", choices=HESSIANS, default=None)
     parser.add_argument("--mu-strategy", choices=MU_STRATEGIES, default=None)
     parser.add_argument("--no-stop-rule", action="store_true", help="run IPOPT to its own convergence")
@@ -72,14 +72,14 @@ def settings_for(args) -> tuple[DesignSettings, int]:
     from .build_cache import BuildSettings
 
     base = DesignSettings(pieces_per_section=2, target_count=4, max_iter=80, initial_samples=60) if args.quick \
-        else DesignSettings(pieces_per_section=5, target_count=8, max_iter=400, initial_samples=200)
+        else DesignSettings(pieces_per_section=7, target_count=8, max_iter=400, initial_samples=200)
     changes = {"seed": args.seed, "threads": args.threads, "build": BuildSettings(backend=args.backend),
                "target_set": args.target_set, "progress": not args.no_progress, "stop_rule": not args.no_stop_rule}
     for name, value in (("target_count", args.targets), ("pieces_per_section", args.pieces), ("hessian", args.hessian),
                         ("mu_strategy", args.mu_strategy)):
         if value is not None:
             changes[name] = value
-    return replace(base, **changes), (30 if args.quick else 150)
+    return replace(base, **changes), (30 if args.quick else 40)
 
 
 def verify(problem: DesignProblem, result: dict, cosserat: cc.CosseratModel | None, progress=None) -> list[dict]:
@@ -133,8 +133,8 @@ def ipopt_row(label: str, result: dict, rows: list[dict]) -> dict:
         "statuses": " / ".join(result.get("statuses", [result["return_status"]])),
         "iterations": result.get("iterations_total", result["iterations"]),
         "first_reached_iteration": result["first_reached_iteration"],
-        "ipopt_time_s": result.get("ipopt_time_total_s", result["time_s"]),
-        "ipopt_cpu_s": result["cpu_time_s"],
+        "time_s": result.get("ipopt_time_total_s", result["time_s"]),
+        "cpu_time_s": result["cpu_time_s"],
         "callback_time_s": result.get("callback_time_total_s", result["callback_time_s"]),
         "objective": result["objective"],
         "targets_reached_0.1mm": int(np.sum(errors <= 1e3 * REACH_TOLERANCE)),
@@ -295,7 +295,7 @@ def run_default(args, settings, fixed_max_iter, started) -> dict:
     if bar is not None:
         bar.close()
     fixed = copy.copy(problem)  # the same model and kernel build, another iteration limit
-    fixed.settings = replace(settings, max_iter=fixed_max_iter)
+    fixed.settings = replace(settings, max_iter=fixed_max_iter, settle_tip_motion=1e-6)
     result_fixed = fixed.optimize(problem.table2_design, actuation_start, unknowns_start, free_design=False)
     result_free = problem.optimize(problem.table2_design, actuation_start, unknowns_start, free_design=True)
     cosserat = cc.CosseratModel(problem.base_robot, steps_per_segment=COSSERAT_STEPS, point_force_slots=0)

@@ -1,0 +1,94 @@
+"""The design study's own pieces: settings validation, the corridor geometry, the build cache, and
+the anatomy case end to end (quick size). The default study's --quick run is in test_studies.py."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from studies.design_optimization import build_cache
+from studies.design_optimization.corridor import Corridor, smooth_constraint
+from studies.design_optimization.problem import DesignSettings
+
+
+@pytest.mark.parametrize("field, value", [
+    ("pieces_per_section", 0), ("tip_force", (0.0, 1.0)), ("target_set", "grid"), ("target_count", 0),
+    ("target_radius", -1.0), ("strain_limit", 0.0), ("max_relative_rotation", 0.0), ("stability_floor", -0.1),
+    ("hessian", "gauss-newton"), ("mu_strategy", "probing"), ("objective", "max"), ("max_iter", -1),
+    ("tolerance", 0.0), ("settle_iterations", 0), ("initial_samples", 0), ("threads", 0),
+    ("derivative_directions", 0), ("build", "c"), ("corridor", "tube"), ("stop_rule", 1), ("seed", -1),
+    ("actuation_regularization", -1.0), ("scale_design", "yes"), ("reach_tolerance", float("nan")),
+])
+def test_settings_reject_invalid_fields(field, value):
+    with pytest.raises(ValueError, match=field):
+        DesignSettings(**{field: value})
+
+
+def test_corridor_target_set_needs_a_corridor():
+    with pytest.raises(ValueError, match="corridor"):
+        DesignSettings(target_set="corridor")
+
+
+@pytest.mark.parametrize("field, value", [("bend_radius", 0.0), ("length", 1.0), ("radius", 1e-4),
+                                          ("clearance", -1e-3), ("softness", 0.5), ("plane_angle", math.inf)])
+def test_corridor_rejects_invalid_fields(field, value):
+    with pytest.raises(ValueError, match=field):
+        Corridor(**{field: value})
+
+
+def test_build_settings_reject_invalid_fields():
+    for field, value in (("backend", "gpu"), ("optimization", "fast"), ("extra_flags", "-g")):
+        with pytest.raises(ValueError, match=field):
+            build_cache.BuildSettings(**{field: value})
+
+
+def test_smooth_corridor_constraint_implies_the_exact_region():
+    corridor = Corridor()
+    rng = np.random.default_rng(0)
+    centre = corridor.centreline(200)
+    points = centre[rng.integers(0, len(centre), 4000)] + rng.normal(scale=corridor.radius, size=(4000, 3))
+    points = np.vstack([points, corridor.exit_point() + rng.normal(scale=0.01, size=(1000, 3))])
+    smooth = np.asarray(ca.Function("g", [], [smooth_constraint(ca.DM(points.T), ca.DM(corridor.parameters()))])()["o0"]).ravel()
+    exact = corridor.exact_values(points)
+    assert np.any(smooth <= 0) and np.any(smooth > 0)
+    assert np.all(exact[smooth <= 0] <= 1e-12)  # conservative: smooth inside => inside
+    # the centreline is inside, a point 2 radii off the middle of the corridor is not
+    assert corridor.inside(centre[1:-1]).all()
+    middle = centre[len(centre) // 2]
+    assert not corridor.inside(middle + 2 * corridor.radius * corridor.binormal())[0]
+
+
+def test_build_cache_compiles_once_and_vm_fallback(tmp_path):
+    x = ca.MX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.sin(x) * x[0]])
+    settings = build_cache.BuildSettings(build_dir=str(tmp_path))
+    if settings.find_compiler() is None:
+        pytest.skip("no C compiler")
+    first = build_cache.compiled("probe", {"probe_f": f}, settings)
+    second = build_cache.compiled("probe", {"probe_f": f}, settings)
+    assert first.backend == "c" and first.rebuilt and not second.rebuilt and first.library == second.library
+    assert np.allclose(np.asarray(second.functions["probe_f"]([0.3, 2.0])), np.asarray(f([0.3, 2.0])))
+    vm = build_cache.compiled("probe", {"probe_f": f}, build_cache.BuildSettings(backend="vm"))
+    assert vm.backend == "vm" and vm.functions["probe_f"] is f
+
+
+def test_corridor_case_quick(tmp_path):
+    from studies.design_optimization import run
+
+    out = tmp_path / "corridor"
+    summary = run.main(["--quick", "--corridor", "--output", str(out), "--no-progress"])
+    for name in ("corridor_targets.csv", "corridor.png", "corridor.rrd", "corridor_summary.json"):
+        assert (out / name).exists(), name
+    # every target verified by an independent cold PCS solve within 0.1 mm ...
+    assert all(summary["verified_pcs_converged"])
+    assert max(summary["verified_pcs_errors_mm"]) <= 0.1
+    # ... with its backbone inside the corridor at every node
+    assert all(summary["corridor_inside_all_nodes"])
+    assert min(summary["corridor_min_clearance_mm"]) >= 0.0
+    # the Table 2 start is not (the corridor binds) and the optimum differs from it
+    assert not all(summary["start_inside_all_nodes"])
+    start, optimum = np.array(summary["table2_design"]), np.array(summary["optimized_design"])
+    assert np.max(np.abs(optimum - start) / np.abs(start)) > 0.05
