@@ -35,14 +35,14 @@ singular vectors of sigma_min there: to first order sigma_min itself, whose deri
 simple singular value is u^T dJ v) in a second solve started from the first, re-linearised and
 repeated until every margin is at or above the floor (``stability_rounds``).
 
-Hessian. ``hessian="exact"`` (default): the exact Hessian of the Lagrangian, assembled from the
-per-target kernel H (second derivatives of the graph: forward-over-reverse in 18 directions, ~150x
-the cost of one graph evaluation -- this is what dominates the cost of an iteration, then the
-constraint Jacobian J at ~35x; IPOPT's own linear algebra is a few percent). ``"gauss-newton"``:
-2 SCALE J_tip^T J_tip + the regularization's Hessian (no second derivatives; exact at a
-zero-residual optimum up to the multipliers of the regularization), ``"limited-memory"``: IPOPT's
-L-BFGS. ``mu_strategy="adaptive"`` by default: with the exact Hessian the monotone (default)
-barrier strategy stalls at 16 and 32 targets (issue 11).
+Hessian and cost. ``hessian="exact"`` (default): the exact Hessian of the Lagrangian, assembled
+from the per-target kernel H (second derivatives of the graph: forward-over-reverse in 18
+directions, ~170x the cost of one graph evaluation). It is what dominates the cost of an
+iteration (68-74 % of the solve by IPOPT's timers), then the constraint Jacobian (~40x one
+evaluation, 14-16 %); the objective, the rows and IPOPT's own linear algebra are a few percent.
+``"limited-memory"``: IPOPT's L-BFGS (no H kernel). ``mu_strategy="monotone"`` (IPOPT's default)
+by default; "adaptive" is the option issue 11 measured to reach 16 and 32 targets with the exact
+Hessian (see the study README's scale table for what this formulation does).
 
 The stopping rule (``StopRule``): IPOPT's iteration callback stops the solve (status
 ``User_Requested_Stop``) at the first iteration where (1) every target's NLP tip is within
