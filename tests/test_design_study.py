@@ -92,3 +92,22 @@ def test_corridor_case_quick(tmp_path):
     assert not all(summary["start_inside_all_nodes"])
     start, optimum = np.array(summary["table2_design"]), np.array(summary["optimized_design"])
     assert np.max(np.abs(optimum - start) / np.abs(start)) > 0.05
+
+
+def test_stability_rows_lift_low_margins():
+    """With the floor raised above some first-solve margins, the second solves (stability rows
+    u^T J v >= floor for those targets) end with every margin at the floor or above, and every
+    target still verified by a cold solve."""
+    from studies.design_optimization.problem import DesignProblem
+
+    floor = 0.85
+    settings = DesignSettings(pieces_per_section=2, target_count=4, max_iter=80, initial_samples=60,
+                              stability_floor=floor, threads=2)
+    problem = DesignProblem(settings)
+    actuation_start, unknowns_start = problem.initial_guess()
+    result = problem.optimize(problem.table2_design, actuation_start, unknowns_start)
+    flagged = result["stability_targets"]
+    assert flagged and np.all(result["first_solve_margins"][flagged] < floor)
+    assert np.all(result["stability_margins"] >= floor * (1 - 1e-6))
+    rows = problem.verify_point(result["design"], result["actuation_variables"], settings.targets())
+    assert all(row["converged"] and row["error_m"] <= 1e-4 for row in rows)

@@ -404,12 +404,20 @@ class DesignProblem:
         if not hasattr(self, "_sample_solver"):
             self._sample_solver = None
             if self.settings.build.backend != "vm" and self.settings.build.find_compiler() is not None:
+                import fcntl
+
                 from ctr_casadi import codegen
 
-                self._sample_solver = codegen.generate(
-                    self.model, with_jacobians=False, with_warm_step=False,
-                    compiler=self.settings.build.find_compiler(), cflags=self.settings.build.flags(),
-                    out_dir=self.settings.build.directory())
+                directory = self.settings.build.directory()
+                directory.mkdir(parents=True, exist_ok=True)
+                # codegen.generate has no lock of its own: parallel sweep workers would compile the
+                # same library into the same folder at once.
+                with open(directory / "ctr_design_sampler.lock", "w") as lock:
+                    fcntl.flock(lock, fcntl.LOCK_EX)
+                    self._sample_solver = codegen.generate(
+                        self.model, with_jacobians=False, with_warm_step=False,
+                        compiler=self.settings.build.find_compiler(), cflags=self.settings.build.flags(),
+                        out_dir=directory)
         return self._sample_solver
 
     def sample_actuations(self) -> np.ndarray:
@@ -518,9 +526,7 @@ class DesignProblem:
             low = [k for k, m in enumerate(result["stability_margins"]) if m < s.stability_floor * (1 - 1e-9)]
             if not low:
                 break
-            for k in low:
-                flagged[k] = result["stability_vectors"][k]
-            for k in flagged:  # re-linearise every flagged target at the latest point
+            for k in list(flagged) + low:  # new targets, and every flagged one re-linearised here
                 flagged[k] = result["stability_vectors"][k]
             result = self.nlp(tuple(flagged), dict(flagged), objective).solve(
                 result["design"], result["actuation_variables"], result["unknowns"], free_design, design_reference,

@@ -61,6 +61,7 @@ def _arguments(parser) -> None:
     parser.add_argument("--hessian", choices=HESSIANS, default=None)
     parser.add_argument("--mu-strategy", choices=MU_STRATEGIES, default=None)
     parser.add_argument("--no-stop-rule", action="store_true", help="run IPOPT to its own convergence")
+    parser.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit of the design NLP (default 400)")
     parser.add_argument("--scale", action="store_true", help="the scale table (targets x target sets)")
     parser.add_argument("--scale-counts", default="8,16,32,64", help="target counts of --scale")
     parser.add_argument("--corridor", action="store_true", help="the anatomy case (access corridor)")
@@ -76,7 +77,7 @@ def settings_for(args) -> tuple[DesignSettings, int]:
     changes = {"seed": args.seed, "threads": args.threads, "build": BuildSettings(backend=args.backend),
                "target_set": args.target_set, "progress": not args.no_progress, "stop_rule": not args.no_stop_rule}
     for name, value in (("target_count", args.targets), ("pieces_per_section", args.pieces), ("hessian", args.hessian),
-                        ("mu_strategy", args.mu_strategy)):
+                        ("mu_strategy", args.mu_strategy), ("max_iter", args.max_iter)):
         if value is not None:
             changes[name] = value
     return replace(base, **changes), (30 if args.quick else 40)
