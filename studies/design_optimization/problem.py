@@ -40,9 +40,9 @@ from the per-target kernel H (second derivatives of the graph: forward-over-reve
 directions, ~170x the cost of one graph evaluation). It is what dominates the cost of an
 iteration (68-74 % of the solve by IPOPT's timers), then the constraint Jacobian (~40x one
 evaluation, 14-16 %); the objective, the rows and IPOPT's own linear algebra are a few percent.
-``"limited-memory"``: IPOPT's L-BFGS (no H kernel). ``mu_strategy="monotone"`` (IPOPT's default)
-by default; "adaptive" is the option issue 11 measured to reach 16 and 32 targets with the exact
-Hessian (see the study README's scale table for what this formulation does).
+``"limited-memory"``: IPOPT's L-BFGS (no H kernel). ``mu_strategy="adaptive"`` by default: with
+IPOPT's default (monotone) barrier update the exact-Hessian NLP stalls at 32 targets (issue 11
+saw it at 16 and 32); adaptive reaches every target at 8-64 (the study README's scale table).
 
 The stopping rule (``StopRule``): IPOPT's iteration callback stops the solve (status
 ``User_Requested_Stop``) at the first iteration where (1) every target's NLP tip is within
@@ -173,9 +173,10 @@ class DesignSettings:
     off after 400 iterations); (1/m, mm) converge (Solve_Succeeded, 205 iterations)."""
     hessian: str = "exact"
     """"exact" (assembled from the per-target kernels) or "limited-memory" (IPOPT's L-BFGS)."""
-    mu_strategy: str = "monotone"
-    """IPOPT barrier update: "monotone" (IPOPT's default) or "adaptive" (issue 11: the exact
-    Hessian with the monotone strategy stalls at 16 and 32 targets; see the scale table)."""
+    mu_strategy: str = "adaptive"
+    """IPOPT barrier update: "adaptive" (reaches every target at 8-64 targets, ring and random:
+    the study README's scale table) or "monotone" (IPOPT's default: at 32 targets it ran into the
+    400-iteration limit with the targets 0.027 mm off)."""
     max_iter: int = 400
     """IPOPT iteration limit."""
     tolerance: float = 1e-6
@@ -529,8 +530,7 @@ class DesignProblem:
             for k in list(flagged) + low:  # new targets, and every flagged one re-linearised here
                 flagged[k] = result["stability_vectors"][k]
             result = self.nlp(tuple(flagged), dict(flagged), objective).solve(
-                result["design"], result["actuation_variables"], result["unknowns"], free_design, design_reference,
-                warm=result)
+                result["design"], result["actuation_variables"], result["unknowns"], free_design, design_reference)
             runs.append(result)
         out = dict(result)
         out["first_solve"] = {k: first[k] for k in ("return_status", "iterations", "time_s", "stop_reason")}
@@ -860,7 +860,9 @@ class DesignNLP:
         return ca.nlpsol("design_nlp", "ipopt", self.nlp_dict, options)
 
     def solve(self, design_start, actuation_start, unknowns_start, free_design: bool = True,
-              design_reference=None, warm: dict | None = None) -> dict:
+              design_reference=None) -> dict:
+        """IPOPT from the given point (a second solve starts at the first one's optimum; IPOPT
+        initialises its multipliers afresh)."""
         problem, s = self.problem, self.problem.settings
         parameters = self.parameter_values.copy()
         if design_reference is not None:
