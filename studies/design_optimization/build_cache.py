@@ -32,7 +32,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from ctr_casadi.codegen import CC_ENV, CFLAGS_ENV, default_build_dir
+from ctr_casadi.codegen.settings import CC_ENV, CFLAGS_ENV, default_build_dir
 
 BACKENDS = ("auto", "c", "vm")
 #: Flags that every build gets (a shared library); ``BuildSettings.optimization`` comes first.

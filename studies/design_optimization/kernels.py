@@ -31,7 +31,7 @@ Kernels (``KERNEL_ROLES``):
 constraints; the least-squares NLP uses obj and s).
 
 The graph is called through a wrapper whose derivatives are built ``derivative_directions``
-directions at a time (CasADi ``max_num_dir``; ``ctr_casadi.codegen.graph_wrapper``), so the
+directions at a time (CasADi ``max_num_dir``; ``ShapeModel.graph_with_directions``), so the
 generated C holds the derivative code of ONE piece of the PCS chain (the model's mapaccum),
 not an unrolled expression per target: 0.56 MB of C at 5 pieces per section. The fully expanded
 SX alternative (``Function.expand``) has 13 k instructions for E but 0.37 M for J and 1.2 M
@@ -45,7 +45,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ctr_casadi.codegen import graph_wrapper
 
 from . import corridor as corridor_geometry
 
@@ -84,7 +83,7 @@ class TargetKernels:
         n_nodes = model.graph.size2_out(3)
         self.n_corridor = n_nodes - 1 if variant.corridor else 0
         self.n_c = (len(corridor_geometry.PARAMETER_NAMES) if variant.corridor else 0) + (2 * nz if variant.stability else 0)
-        graph = graph_wrapper(model, derivative_directions)
+        graph = model.graph_with_directions(derivative_directions)
         y, d, w = ca.MX.sym("y", self.n_y), ca.MX.sym("d", self.n_d), ca.MX.sym("w", self.n_w)
         c = ca.MX.sym("c", self.n_c)
         a, z = y[:6], y[6:]

@@ -444,7 +444,7 @@ class DesignProblem:
         actuations = [self.actuation_of(v) for v in samples]
         solver = self.sample_solver()
         if solver is not None:
-            from ctr_casadi.batch import solve_batch
+            from ctr_casadi.apps.batch import solve_batch
 
             unloaded = solve_batch(solver, actuations, None, threads=s.threads)
             loaded = solve_batch(solver, actuations, self.loads, guesses=unloaded.unknowns, threads=s.threads)

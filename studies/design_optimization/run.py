@@ -153,7 +153,7 @@ def ipopt_row(label: str, result: dict, rows: list[dict]) -> dict:
 
 
 def _draw_robots(ax, rows, color, label):
-    from ctr_casadi.figures import MODEL_COLORS
+    from ctr_casadi.apps.figures import MODEL_COLORS
 
     del MODEL_COLORS
     for j, row in enumerate(rows):
@@ -165,7 +165,7 @@ def _draw_robots(ax, rows, color, label):
 
 
 def plot_shapes(problem: DesignProblem, rows_fixed: list[dict], rows_free: list[dict], path) -> None:
-    from ctr_casadi.figures import new_figure, save_figure, set_equal_3d
+    from ctr_casadi.apps.figures import new_figure, save_figure, set_equal_3d
 
     targets = 1e3 * problem.settings.targets()
     fig = new_figure(11, 5)
@@ -195,7 +195,7 @@ def _tube_surface(corridor: Corridor, count: int = 40, around: int = 24):
 
 
 def plot_corridor(problem: DesignProblem, rows: list[dict], path) -> None:
-    from ctr_casadi.figures import new_figure, save_figure, set_equal_3d
+    from ctr_casadi.apps.figures import new_figure, save_figure, set_equal_3d
 
     corridor = problem.settings.corridor
     targets = 1e3 * problem.settings.targets()
@@ -243,7 +243,7 @@ def log_corridor_rerun(problem: DesignProblem, rows: list[dict], path) -> None:
     """Every verified robot shape (one step each) with the corridor and the targets, to an .rrd."""
     import rerun as rr
 
-    from ctr_casadi.rerun_logging import RerunLogger, RerunSink
+    from ctr_casadi.apps.rerun_logging import RerunLogger, RerunSink
 
     corridor = problem.settings.corridor
     robot = problem.robot_of(np.asarray(rows[0]["_design"]))
