@@ -104,3 +104,85 @@ def test_cli_renders_one_of_each(tmp_path, capsys):
     capsys.readouterr()
     assert_png(backbone)  # the 3-D backbone figure
     assert_png(overview)  # tip trajectory + solver statistics
+
+
+# --- what a reader sees: artists, not bytes ----------------------------------------------------
+def _texts(fig):
+    """(axes index or -1 for the figure, window extent) of every visible, non-empty text drawn."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    found = []
+    for k, ax in enumerate(fig.axes):
+        texts = [ax.title, ax.xaxis.label, ax.yaxis.label]
+        texts += [getattr(ax, "zaxis").label] if hasattr(ax, "zaxis") else []
+        # 3-D tick labels are placed only at draw time of the projected box (their stored
+        # extents are stale): on 3-D axes the axis labels and the title are checked
+        for axis in () if hasattr(ax, "zaxis") else (ax.xaxis, ax.yaxis):
+            low, high = sorted(axis.get_view_interval())
+            span = (high - low) * 1e-9
+            # matplotlib keeps labels of ticks outside the view (never drawn): leave them out
+            texts += [t for t, loc in zip(axis.get_majorticklabels(), axis.get_majorticklocs())
+                      if t.get_visible() and low - span <= loc <= high + span]
+        found += [(k, t.get_window_extent(renderer)) for t in texts if t.get_text() and t.get_visible()]
+    if fig._suptitle is not None:
+        found.append((-1, fig._suptitle.get_window_extent(renderer)))
+    return found
+
+
+def _overlaps(a, b) -> bool:
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
+
+
+def assert_no_text_overlap_between_axes_and_nothing_clipped(fig):
+    texts = _texts(fig)
+    width, height = fig.bbox.width, fig.bbox.height
+    for k, box in texts:
+        assert box.x0 >= -1 and box.y0 >= -1 and box.x1 <= width + 1 and box.y1 <= height + 1, (k, box)
+    for i, (k1, a) in enumerate(texts):
+        for k2, b in texts[i + 1:]:
+            if k1 != k2:
+                assert not _overlaps(a, b), (k1, k2, a, b)
+
+
+def test_the_reference_is_drawn_dashed_on_top_of_the_models(solutions, table5):
+    reference, loaded, unloaded = solutions
+    fig = figures.plot_backbones([loaded, unloaded], robot=table5, reference=reference)
+    lines = fig.axes[0].get_lines()
+    black = [line for line in lines if line.get_color() == "black"]
+    others = [line for line in lines if line.get_color() != "black"]
+    assert black and others
+    assert all(line.get_linestyle() == "--" for line in black)
+    assert min(line.get_zorder() for line in black) > max(line.get_zorder() for line in others)
+
+
+def test_three_views_have_one_legend_below_and_no_overlapping_text(solutions, table5):
+    reference, loaded, unloaded = solutions
+    fig = figures.plot_backbone_views([loaded, unloaded], robot=table5, reference=reference,
+                                      title="Table 5 robot under a tip force of 0.05 N along y, three views of it")
+    assert len(fig.legends) == 1 and all(ax.get_legend() is None for ax in fig.axes)
+    assert_no_text_overlap_between_axes_and_nothing_clipped(fig)
+
+
+def test_path_statistics_have_integer_ticks_where_counts_are_plotted(path_result):
+    fig = figures.plot_path_statistics(path_result)
+    fig.canvas.draw()
+    iterations_axis, *_, step_axis = fig.axes
+    for ticks in (iterations_axis.get_yticks(), step_axis.get_xticks()):
+        assert np.all(ticks == np.round(ticks)), ticks
+    assert_no_text_overlap_between_axes_and_nothing_clipped(fig)
+
+
+def test_path_overview_has_no_overlapping_text(path_result, table5):
+    assert_no_text_overlap_between_axes_and_nothing_clipped(figures.plot_path_overview(path_result, table5))
+
+
+def test_backbones_are_drawn_smooth_inside_each_arc(table5):
+    """A PCS backbone is the exact arcs of its pieces, not their chords: points between the
+    corners lie on the arcs (checked against a model whose corners are those points)."""
+    actuation = cc.Actuation((0.4, 0.4), (0.195, 0.115))
+    coarse = cc.PCSModel(table5, pieces_per_section=2, samples_per_piece=6, point_force_slots=2).solve(actuation)
+    fine = cc.PCSModel(table5, pieces_per_section=12, samples_per_piece=1, point_force_slots=0).solve(actuation)
+    assert len(coarse.corners) < len(coarse.backbone)
+    np.testing.assert_allclose(coarse.arc_length, fine.arc_length, atol=1e-15)
+    np.testing.assert_allclose(coarse.backbone, fine.backbone, atol=1e-12)
+    assert np.all(np.diff(coarse.arc_length) > 0)  # no zero-length sections from the unused slots

@@ -174,3 +174,38 @@ def test_bad_logger_inputs(table5, table5_cosserat):
     solution = table5_cosserat.solve(cc.Actuation((0.0, 0.0), (0.195, 0.115)))
     with pytest.raises(ValueError, match="path_s"):
         logger.log_sequence([solution, solution], path_s=[0.0])
+
+
+def _chunk_counts(path):
+    """(effective, theoretical lower bound) chunk counts of a recording, as `rerun rrd stats`
+    reports them (its optimization check)."""
+    import re
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "rerun", "rrd", "stats", str(path)], capture_output=True, text=True,
+                          timeout=120)
+    text = done.stdout + done.stderr
+    lower = re.search(r"theoretical lower bound:\s*(\d+)", text)
+    effective = re.search(r"effective:\s*(\d+)", text)
+    assert lower and effective, text[-2000:]
+    return int(effective.group(1)), int(lower.group(1))
+
+
+def test_a_path_recording_is_near_rerun_s_lower_bound_of_chunks(path_log):
+    _, _, path = path_log
+    effective, lower = _chunk_counts(path)
+    assert effective <= 3 * lower, (effective, lower)
+
+
+def test_streaming_in_blocks_sends_one_chunk_per_entity_and_block(table5, path_log, tmp_path):
+    result, _, _ = path_log
+    path = tmp_path / "blocks.rrd"
+    with RerunLogger(table5, RerunSink.save(path), block_size=5) as logger:
+        for step in result.steps:  # 20 steps, streamed live: 4 blocks
+            logger.log_step(step)
+    rows = read_rrd(path)
+    assert sorted(by_step(rows["/tip/x"], "Scalars:scalars")) == list(range(20))
+    chunks = sum(1 for chunk in rr.chunk.RrdReader(str(path)).stream().to_chunks()
+                 if chunk.entity_path == "/tip/x")
+    assert chunks == 4

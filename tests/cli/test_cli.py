@@ -105,3 +105,24 @@ def test_cli_path_bad_input_is_one_line(argv, field, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and field in err
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["solve", "--alpah", "0", "0", "0", "--beta", "0.12", "0.07", "0.06"],
+         "unrecognized option --alpah (did you mean --alpha?)"),
+        (["solve", "--alp", "0", "0", "0", "--beta", "0.12", "0.07", "0.06"], "unrecognized option --alp"),
+        (["path", "--preset", "table6-1", "--rerun-spwan"], "did you mean --rerun-spawn?"),
+    ],
+)
+def test_misspelled_and_abbreviated_options_are_named_first(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "required" not in err
+    assert err.count("\n") == 1
+
+
+def test_negative_numbers_are_values_not_options(capsys):
+    assert main(SOLVE + ["--model", "pcc", "--tip-force", "0", "-0.1", "0", "-1e-3", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["converged"] is True

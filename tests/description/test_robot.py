@@ -4,6 +4,7 @@
 import pytest
 
 import ctr_casadi as cc
+from ctr_casadi.description.robot import ImplausibleValueWarning
 
 MM = 1e-3
 
@@ -107,3 +108,39 @@ def test_load_rules(table2, demo_actuation):
 def test_wrong_types_are_value_errors(make, message):
     with pytest.raises(ValueError, match=message):
         make()
+
+
+def test_messages_blame_the_right_field_and_speak_in_mm(table2):
+    with pytest.raises(ValueError, match=r"got 2 alpha and 3 beta values \(alpha must have length 3\)"):
+        cc.Actuation((0, 0), (0.12, 0.07, 0.06))
+    with pytest.raises(ValueError, match=r"tube 0's tip must lie beyond the base plate: it is 35 mm behind it"):
+        cc.Actuation((0, 0, 0), (0.30, 0.07, 0.06)).validate_for(table2)
+    with pytest.raises(ValueError, match=r"got 120 mm < 130 mm"):
+        cc.Actuation((0, 0, 0), (0.12, 0.13, 0.06)).validate_for(table2)
+    with pytest.raises(ValueError, match=r"ID = 0.5 mm >= OD = 0.4 mm"):
+        cc.Tube(0.5e-3, 0.4e-3, 0.1, 0.05, 5.0, 70e9, 26e9)
+
+
+@pytest.mark.parametrize(
+    "values, field, unit",
+    [
+        ((0.5e-3, 0.9, 0.1, 0.05, 5.0, 70e9, 26e9), "outer_diameter", "diameters are in metres"),
+        ((0.5e-3, 0.9e-3, 3.0, 0.05, 5.0, 70e9, 26e9), "straight_length", "lengths are in metres"),
+        ((0.5e-3, 0.9e-3, 0.1, 0.05, 5.0, 70.0, 26e9), "youngs_modulus", "moduli are in Pa"),
+    ],
+)
+def test_implausible_magnitudes_warn_once_with_the_unit_expected(values, field, unit):
+    with pytest.warns(ImplausibleValueWarning) as caught:
+        cc.Tube(*values)
+    assert len(caught) == 1
+    message = str(caught[0].message)
+    assert message.startswith(field) and unit in message and "\n" not in message
+
+
+def test_the_paper_robots_raise_no_warning():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cc.presets.table2()
+        cc.presets.table5()
