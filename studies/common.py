@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import sys
@@ -97,6 +98,14 @@ def write_table(rows: Sequence[dict], path_stem: Path, columns: Sequence[str] | 
     md_path.write_text("\n".join(lines) + "\n")
     print(f"wrote {csv_path} and {md_path.name}")
     return csv_path, md_path
+
+
+def write_summary(folder: Path, summary: dict, default=str) -> Path:
+    """``summary.json`` in ``folder``; prints where the study's outputs are."""
+    path = Path(folder) / "summary.json"
+    path.write_text(json.dumps(summary, indent=2, default=default))
+    print(f"wrote {path}; all outputs of this run are in {Path(folder).resolve()}")
+    return path
 
 
 def read_csv(path: Path) -> list[dict]:

@@ -26,15 +26,20 @@ before solving and is the ``path_s`` timeline of the Rerun log.
 from __future__ import annotations
 
 import csv
+import sys
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from tqdm import tqdm
 
 from ..description.loads import Loads
 from ..description.robot import Actuation, Robot
 from ..description.validation import count, flag, positive, setting, validate_fields
 from ..models.solution import Solution
+
+#: ``follow_path`` shows a progress bar for paths longer than this (unless told otherwise).
+PROGRESS_MIN_STEPS = 100
 
 # --- following a path ---------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -198,6 +203,7 @@ def follow_path(
     settings: PathSettings | None = None,
     guess=None,
     on_step: Callable[[PathStep, int], None] | None = None,
+    progress: bool | None = None,
 ) -> PathResult:
     """Solve ``model`` along ``actuations``, warm-starting each step from the previous one.
 
@@ -205,6 +211,7 @@ def follow_path(
     ``guess`` seeds the first step. ``on_step(step, total)`` is called after each step (progress
     bars, live Rerun streaming). Steps that do not converge are kept and reported as such
     (``PathResult.converged``); the next step then warm-starts from the last converged one.
+    ``progress``: a tqdm bar on stderr (None: only for paths over ``PROGRESS_MIN_STEPS`` steps).
     """
     settings = settings or PathSettings()
     actuations = list(actuations)
@@ -226,6 +233,8 @@ def follow_path(
     previous: PathStep | None = None
     warm = guess
     rates: list[float] = []
+    show = len(actuations) > PROGRESS_MIN_STEPS if progress is None else bool(progress)
+    bar = tqdm(total=len(actuations), desc=f"path ({result.model})", unit="step", file=sys.stderr, disable=not show)
     for k, (actuation, load) in enumerate(zip(actuations, step_loads)):
         use_warm = warm is not None and (settings.warm_start or k == 0)
         solution = model.solve(actuation, load, guess=warm if use_warm else None)
@@ -252,6 +261,8 @@ def follow_path(
         if solution.converged:
             previous = step
             warm = solution.unknowns
+        bar.update(1)
         if on_step is not None:
             on_step(step, len(actuations))
+    bar.close()
     return result

@@ -109,7 +109,8 @@ def run_path(args) -> int:
         if step.snap:
             bar.set_postfix_str(f"snap at step {step.index}")
 
-    result = follow_path(model, actuations, loads, settings=PathSettings(warm_start=not args.cold), on_step=on_step)
+    result = follow_path(model, actuations, loads, settings=PathSettings(warm_start=not args.cold), on_step=on_step,
+                         progress=False)  # the command draws its own bar (with snap notes)
     bar.close()
     if logger is not None:
         if sink.kind == "serve":

@@ -14,7 +14,7 @@ import json
 import ctr_casadi as cc
 from ctr_casadi.models.pcc import PCCModel
 from ctr_casadi.models.pcs import PCSModel
-from studies.common import (Progress, box_plot, compare_to_reference, environment_note, parse_arguments,
+from studies.common import (write_summary, Progress, box_plot, compare_to_reference, environment_note, parse_arguments,
                             summarize, table6_configurations, tip_weight, write_table)
 
 NAME = "fig11_12_pieces"
@@ -62,7 +62,7 @@ def main(argv=None) -> dict:
     write_table(summary_rows, args.output / "je_summary", title="J_e against Cosserat [% of l_1] and cold solve time")
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": len(configurations),
                "stride": stride, "non_converged_rows": sum(1 for r in all_rows if not r["converged"]), "summary": summary_rows}
-    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    write_summary(args.output, summary, default=str)
     return summary
 
 

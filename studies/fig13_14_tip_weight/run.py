@@ -14,7 +14,7 @@ import numpy as np
 
 import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
-from studies.common import (Progress, box_plot, compare_to_reference, environment_note, parse_arguments,
+from studies.common import (write_summary, Progress, box_plot, compare_to_reference, environment_note, parse_arguments,
                             summarize, table6_configurations, tip_weight, write_table)
 
 NAME = "fig13_14_tip_weight"
@@ -27,15 +27,10 @@ def _arguments(parser) -> None:
 
 def plot_shapes(robot, models, reference, path) -> list[dict]:
     """Fig. 14: shapes at q_aI under 0, 15 and 50 g, each with a sphere of radius = tip error."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ctr_casadi.apps.figures import plot_backbones
+    from ctr_casadi.apps.figures import new_figure, plot_backbones, save_figure
 
     actuation = cc.presets.table6_start()
-    fig = plt.figure(figsize=(13, 4.5))
+    fig = new_figure(14, 6.0)
     rows = []
     for k, grams in enumerate((0.0, 15.0, 50.0)):
         loads = tip_weight(grams) if grams else None
@@ -58,10 +53,11 @@ def plot_shapes(robot, models, reference, path) -> list[dict]:
                      "je_percent": 100 * exact.tip_error(sol)})
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
         plot_backbones(solutions, robot=robot, labels=labels, reference=exact, ax=ax,
-                       title=f"{grams:g} g (F = {9.81 * grams:.1f} mN)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+                       title=f"{grams:g} g (F = {9.81 * grams:.1f} mN)", legend=False)
+        # each panel's own legend (its J_e values) below it, where it covers nothing
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.02), ncols=2)
+    save_figure(fig, path)
+    print(f"wrote {path}")
     return rows
 
 
@@ -99,7 +95,7 @@ def main(argv=None) -> dict:
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": len(configurations),
                "reference_failures": {str(k): v for k, v in reference_failures.items()}, "summary": summary_rows,
                "shapes": shape_rows}
-    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    write_summary(args.output, summary, default=str)
     return summary
 
 

@@ -12,7 +12,7 @@ import json
 import ctr_casadi as cc
 from ctr_casadi.models.pcc import PCCModel
 from ctr_casadi.models.pcs import PCSModel
-from studies.common import (Progress, box_plot, compare_to_reference, environment_note, paper_load_cases,
+from studies.common import (write_summary, Progress, box_plot, compare_to_reference, environment_note, paper_load_cases,
                             parse_arguments, random_table2_configurations, summarize, write_table)
 
 NAME = "fig9_accuracy"
@@ -58,7 +58,7 @@ def main(argv=None) -> dict:
     failed = sum(1 for r in rows if not r["converged"])
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": count,
                "non_converged_rows": failed, "summary": summary_rows}
-    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    write_summary(args.output, summary, default=str)
     return summary
 
 

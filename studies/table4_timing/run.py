@@ -18,7 +18,7 @@ import numpy as np
 import ctr_casadi as cc
 from ctr_casadi.models.pcc import PCCModel
 from ctr_casadi.models.pcs import PCSModel
-from studies.common import (Progress, environment_note, paper_load_cases, parse_arguments,
+from studies.common import (write_summary, Progress, environment_note, paper_load_cases, parse_arguments,
                             random_table2_configurations, tip_error_percent, write_table)
 
 NAME = "table4_timing"
@@ -89,7 +89,7 @@ def main(argv=None) -> dict:
     write_table(rows, args.output / "table4", title="Average computation time per configuration (cold solves)")
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": count,
                "codegen": use_codegen, "rows": rows}
-    (args.output / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    write_summary(args.output, summary, default=float)
     return summary
 
 
