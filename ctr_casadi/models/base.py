@@ -24,7 +24,7 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, stability_margin
-from .solution import Solution
+from .solution import Solution, state_fields
 
 #: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
 #: the output grows with it (10 000 nodes per segment is already far past any accuracy need).
@@ -265,9 +265,6 @@ class ShapeModel:
         """Package named graph outputs (``tip_position``, ``tip_rotation``, ``states`` and any
         extras, from the graph itself or from generated code of it) as a ``Solution``; outputs
         named in ``skip`` are not kept as extras."""
-        states = np.asarray(outputs["states"])
-        unpacked = self.state_layout.unpack(states)
-        n_points = states.shape[1]
         extras = {
             key: np.asarray(value)
             for key, value in outputs.items()
@@ -277,11 +274,7 @@ class ShapeModel:
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),
             tip_rotation=np.asarray(outputs["tip_rotation"]),
-            backbone=np.asarray(unpacked["position"]).T,
-            arc_length=np.asarray(unpacked["arc_length"]).ravel(),
-            frames=np.asarray(unpacked["frame"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
-            twist_angle=np.asarray(unpacked["twist_angle"]).T,
-            torsion=np.asarray(unpacked["torsion"]).T,
+            **state_fields(self.state_layout, outputs["states"]),
             unknowns=np.asarray(z, dtype=float).ravel(),
             extras=extras,
             **info,

@@ -1,10 +1,15 @@
-"""The result of one solve, common to every model."""
+"""The result of one solve, common to every model: ``Solution``, and ``LazySolution``, the same
+type with its state arrays unpacked from the state matrix only when first read."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
+
+#: The ``Solution`` fields read off the state matrix (one row per backbone node).
+STATE_FIELDS = ("backbone", "arc_length", "frames", "twist_angle", "torsion")
 
 
 @dataclass
@@ -82,3 +87,84 @@ class Solution:
             "solve_time_s": float(self.solve_time_s),
             "unknowns": clean(self.unknowns),
         }
+
+
+def state_fields(state_layout, states) -> dict:
+    """The ``STATE_FIELDS`` arrays of a numeric state matrix (``layout.vectors.StateMatrix``
+    rows, one column per node), as ``Solution`` holds them."""
+    states = np.asarray(states, dtype=float)
+    unpacked = state_layout.unpack(states)
+    n_points = states.shape[1]
+    return {
+        "backbone": np.asarray(unpacked["position"]).T,
+        "arc_length": np.asarray(unpacked["arc_length"]).ravel(),
+        "frames": np.asarray(unpacked["frame"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
+        "twist_angle": np.asarray(unpacked["twist_angle"]).T,
+        "torsion": np.asarray(unpacked["torsion"]).T,
+    }
+
+
+class _Pending:
+    """Marks a state field of a ``LazySolution`` that is not unpacked yet."""
+
+    def __repr__(self):
+        return "<pending>"
+
+
+PENDING = _Pending()
+
+
+def _lazy_state_field(name: str) -> property:
+    def read(self):
+        lazy = self.__dict__.setdefault("_lazy", {})
+        if name not in lazy:
+            self._fill_states()
+        return lazy[name]
+
+    def write(self, value):
+        if value is not PENDING:
+            self.__dict__.setdefault("_lazy", {})[name] = value
+
+    return property(read, write, doc=f"{name}, unpacked from the state matrix on first read")
+
+
+class LazySolution(Solution):
+    """A ``Solution`` whose ``STATE_FIELDS`` are unpacked only when one of them is first read.
+
+    ``deferred(states, state_layout, **fields)`` makes one: ``states`` is a callable returning the
+    numeric state matrix (e.g. a copy a generated solve returned, or an evaluation of a compiled
+    graph at copies of (z, q, w, p)). Everything else is a plain ``Solution``: ``isinstance``,
+    ``dataclasses.fields``/``replace``, ``to_dict``, ``tip_error`` work (``repr``, ``==``,
+    ``tip_error``, pickling and copying fill the arrays first). Reading from several threads at
+    once is safe: the fill is idempotent.
+    """
+
+    @classmethod
+    def deferred(cls, states: Callable[[], np.ndarray], state_layout, **fields) -> "LazySolution":
+        solution = cls(**fields, **{name: PENDING for name in STATE_FIELDS})
+        solution.__dict__["_states"] = states
+        solution.__dict__["_state_layout"] = state_layout
+        return solution
+
+    @property
+    def states_filled(self) -> bool:
+        """Whether the state arrays have been unpacked."""
+        return len(self.__dict__.get("_lazy", {})) == len(STATE_FIELDS)
+
+    def _fill_states(self) -> None:
+        states = self.__dict__.get("_states")
+        if states is None:
+            raise AttributeError("this LazySolution has no state matrix to unpack")
+        lazy = self.__dict__.setdefault("_lazy", {})
+        for name, value in state_fields(self.__dict__["_state_layout"], states()).items():
+            lazy.setdefault(name, value)
+
+    def __getstate__(self):
+        # A closure over buffers does not pickle: fill the arrays and drop it.
+        for name in STATE_FIELDS:
+            getattr(self, name)
+        return {k: v for k, v in self.__dict__.items() if k not in ("_states", "_state_layout")}
+
+
+for _name in STATE_FIELDS:
+    setattr(LazySolution, _name, _lazy_state_field(_name))
