@@ -259,3 +259,33 @@ class Actuation:
     def tip_arc_lengths(self, robot: Robot) -> np.ndarray:
         """Arc length l_i = L_i - beta_i of each tube's tip [m]."""
         return np.array([t.length - b for t, b in zip(robot.tubes, self.beta)])
+
+
+def validate_actuations(actuations, robot: Robot, what: str = "actuations") -> np.ndarray:
+    """Check every row of a (K, 2n) array [alpha | beta] by the rules of
+    ``Actuation.validate_for``, vectorized (finite values, beta >= 0, beta non-increasing from the
+    innermost tube out, tips l_i = L_i - beta_i non-increasing and the outermost one beyond the
+    base plate). Raises ``ValueError`` naming the first offending row, ``<what>[k]``, with the
+    rule it breaks (``validate_for``'s own message); returns the array as float64."""
+    n = robot.n_tubes
+    try:
+        Q = np.asarray(actuations, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a (K, {2 * n}) array [alpha | beta] of numbers") from None
+    if Q.ndim != 2 or Q.shape[1] != 2 * n:
+        raise ValueError(f"{what} must be a (K, {2 * n}) array [alpha | beta], got shape {Q.shape}")
+    beta = Q[:, n:]
+    tips = np.array([tube.length for tube in robot.tubes]) - beta
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(Q).all(axis=1) | (beta < 0).any(axis=1) | (tips[:, -1] <= 0)
+        bad |= (beta[:, :-1] < beta[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
+        bad |= (tips[:, :-1] < tips[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
+    rows = np.flatnonzero(bad)
+    if rows.size:
+        k = int(rows[0])
+        try:
+            Actuation.from_q(Q[k]).validate_for(robot)
+        except ValueError as error:
+            raise ValueError(f"{what}[{k}]: {error} ({rows.size} of {len(Q)} rows break the actuation rules)") from None
+        raise RuntimeError(f"{what}[{k}]: the vectorized actuation rules disagree with Actuation.validate_for")
+    return Q
