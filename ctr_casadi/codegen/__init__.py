@@ -8,16 +8,22 @@
 * ``<name>_solve_tip``: the same solve without the state matrix (what batches and controllers need);
 * ``<name>_jacobians(q, w, p, z) -> (jacobian_actuation 6x2n, compliance 6x6)`` at a converged
   ``z`` (implicit-function derivatives, ``ctr_casadi.analysis.jacobians``);
-* ``<name>_warm_step``: the controller step that carries the shooting Jacobian (``warm_step``).
+* ``<name>_warm_step``: the controller step that carries the shooting Jacobian (``warm_step``);
+* ``<name>_graph``: the model graph alone (states on demand for a warm step's result);
+* ``<name>_batch_chain`` (``with_batch_chain``): the warm step chained over a block of
+  configurations, what the vector batch calls (``batch_chain``).
 
 With ``specialize=True`` the design vector ``p`` of one robot is substituted as constants before
 generation, and the functions lose their ``p`` input. The C file, its header and a thin
 controller header (``header``, from ``templates/``) are compiled with the system C compiler into
 ``lib<name>.so`` in a build folder keyed by a hash (``build``, safe for concurrent processes);
-``GeneratedModel`` calls the library from Python (``runtime``).
+``GeneratedModel`` calls the library from Python through ctypes (``runtime``, ``ctypes_api``,
+``stepper``).
 
 The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``solve``,
-``warm_step``, ``roles`` (which Functions go into a library), ``header``, ``build``, ``runtime``.
+``warm_step``, ``batch_chain``, ``roles`` (which Functions go into a library), ``header``,
+``build``, ``ctypes_api`` (``CompiledFunction``, ``Workspace``, ``Sparsity``), ``stepper``
+(``WarmStepper``), ``runtime`` (``GeneratedModel``).
 """
 
 from __future__ import annotations
@@ -27,10 +33,13 @@ from dataclasses import fields, replace
 from ..models.base import ShapeModel
 from .build import build_hash, build_library
 from .header import controller_header
-from .roles import generated_function_roles, generated_functions, named_for_c
-from .runtime import GeneratedModel
+from .roles import PYTHON_ONLY_ROLES, generated_function_roles, generated_functions, named_for_c
+from .batch_chain import BATCH_CHAIN_OUTPUTS, batch_chain_function
+from .ctypes_api import CompiledFunction, Sparsity, Workspace
+from .runtime import GeneratedModel, TipSolve
 from .settings import CodegenSettings, default_build_dir
 from .solve import rootfinder, solve_functions
+from .stepper import WarmStep, WarmStepper
 from .warm_step import WARM_STEP_OUTPUTS, warm_step_function
 
 
@@ -63,13 +72,29 @@ def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings:
     function_names = {role: f.name() for role, f in functions.items()}
     design_tag = ",".join(f"{v:.17g}" for v in model.robot.design_vector())
     digest = build_hash(list(functions.values()), compiler, cflags, f"name={name};design={design_tag}")
-    # Controllers get a workspace for every function but the full solve (its state matrix is for Python).
-    header = controller_header(model, name, {r: c for r, c in function_names.items() if r != "solve"}, settings)
+    header = controller_header(model, name, {r: c for r, c in function_names.items() if r not in PYTHON_ONLY_ROLES},
+                               settings)
     info = {"settings": dict(settings.__dict__), "functions": function_names}
     build = build_library(default_build_dir() if out_dir is None else out_dir, name, digest,
                           list(functions.values()), header, compiler, cflags, info)
     return GeneratedModel.from_build(model, build, settings, function_names)
 
 
-__all__ = ["CodegenSettings", "GeneratedModel", "WARM_STEP_OUTPUTS", "build_hash", "default_build_dir", "generate",
-           "generated_function_roles", "generated_functions", "rootfinder", "solve_functions", "warm_step_function"]
+def with_batch_chain(generated: GeneratedModel) -> GeneratedModel:
+    """``generated`` if its library has the ``batch_chain`` role, else the same library generated
+    with ``with_batch_chain=True`` (same folder and name; cached by hash like every build, and
+    remembered on ``generated``)."""
+    if "batch_chain" in generated.function_names:
+        return generated
+    chained = generated.__dict__.get("_with_batch_chain")
+    if chained is None:
+        chained = generate(generated.model, out_dir=generated.directory.parent, name=generated.name,
+                           settings=replace(generated.settings, with_batch_chain=True))
+        generated.__dict__["_with_batch_chain"] = chained
+    return chained
+
+
+__all__ = ["BATCH_CHAIN_OUTPUTS", "CodegenSettings", "CompiledFunction", "GeneratedModel", "Sparsity", "TipSolve",
+           "WARM_STEP_OUTPUTS", "WarmStep", "WarmStepper", "Workspace", "batch_chain_function", "build_hash",
+           "default_build_dir", "generate", "generated_function_roles", "generated_functions", "rootfinder",
+           "solve_functions", "warm_step_function", "with_batch_chain"]

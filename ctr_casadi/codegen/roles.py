@@ -1,5 +1,5 @@
-"""What goes into a library: role ("solve", "solve_tip", ["jacobians"], ["warm_step"]) -> the
-CasADi Function of that role, before the library prefix names it in C.
+"""What goes into a library: role ("solve", "solve_tip", "graph", ["jacobians"], ["warm_step"],
+["batch_chain"]) -> the CasADi Function of that role, before the library prefix names it in C.
 
 A new generated function gets a role here, a template block ``templates/<role>.h`` if
 controllers call it (``header.py``), and nothing else: ``generate`` builds, hashes and compiles
@@ -13,9 +13,14 @@ import numpy as np
 
 from ..analysis.jacobians import tip_jacobian_function
 from ..models.base import ShapeModel
+from .batch_chain import batch_chain_function
 from .settings import CodegenSettings
-from .solve import solve_functions
+from .solve import design_input, function_prefix, solve_functions
 from .warm_step import warm_step_function
+
+#: Roles that are for Python callers only: controllers get no workspace for them in the header
+#: (the full solve's state matrix, the model graph, the batch chain's large work memory).
+PYTHON_ONLY_ROLES = ("solve", "graph", "batch_chain")
 
 
 def specialized_function(function: ca.Function, design: np.ndarray) -> ca.Function:
@@ -29,10 +34,22 @@ def specialized_function(function: ca.Function, design: np.ndarray) -> ca.Functi
     )
 
 
+def graph_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """``<model>_graph(z, q, w, [p]) -> the graph's outputs``: the model's graph alone, e.g. for
+    the state matrix of a warm step's result on demand (p embedded when specialized)."""
+    graph = model.graph
+    z, q, w, p = (ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(4))
+    inputs = [z, q, w] + ([] if settings.specialize else [p])
+    return ca.Function(function_prefix(model, settings) + "_graph", inputs,
+                       graph.call([z, q, w, design_input(model, settings, p)]),
+                       graph.name_in()[:len(inputs)], graph.name_out())
+
+
 def generated_function_roles(model: ShapeModel, settings: CodegenSettings) -> dict[str, ca.Function]:
-    """Role ("solve", "solve_tip", ["jacobians"], ["warm_step"]) -> Function of the library."""
+    """Role ("solve", "solve_tip", "graph", ["jacobians"], ["warm_step"], ["batch_chain"]) ->
+    Function of the library."""
     solves = solve_functions(model, settings)
-    functions = {"solve": solves["solve"], "solve_tip": solves["solve_tip"]}
+    functions = {"solve": solves["solve"], "solve_tip": solves["solve_tip"], "graph": graph_function(model, settings)}
     if settings.with_jacobians:
         jacobians = tip_jacobian_function(model, settings.tip_jacobian_directions)
         if settings.specialize:
@@ -40,6 +57,8 @@ def generated_function_roles(model: ShapeModel, settings: CodegenSettings) -> di
         functions["jacobians"] = jacobians
     if settings.with_warm_step:
         functions["warm_step"] = warm_step_function(model, settings)
+    if settings.with_batch_chain and model.n_unknowns:
+        functions["batch_chain"] = batch_chain_function(model, settings)
     return functions
 
 

@@ -1,27 +1,52 @@
-"""Calling a compiled library from Python: ``GeneratedModel`` loads its functions through
-``casadi.external`` and returns the same ``Solution`` as ``model.solve``.
+"""Calling a compiled library from Python: ``GeneratedModel``.
+
+Its solves, tip Jacobians and warm steps call the library through ``ctypes`` (``ctypes_api``):
+one ``CompiledFunction`` per role, opened on first use, and one ``Workspace`` per role and
+thread, so one ``GeneratedModel`` can serve several threads at once. ``solve`` returns the same
+``Solution`` as ``model.solve``, with its state arrays unpacked only when first read
+(``LazySolution``); ``stepper`` gives the controller step that carries z and J between calls
+(``stepper.WarmStepper``). ``function(role)`` still gives a ``casadi.external`` for callers that
+need a CasADi Function (to map it, or embed it in another graph).
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from ..description.loads import Loads
-from ..description.robot import Actuation, Robot
+from ..description.robot import Actuation, Robot, validate_actuations
 from ..models.base import ShapeModel
-from ..models.solution import Solution
+from ..models.solution import LazySolution, Solution
 from .build import Build
+from .ctypes_api import CompiledFunction, Workspace
 from .settings import CodegenSettings
+from .stepper import WarmStepper
+
+#: Outputs of ``<name>_solve`` that are not model extras.
+_SOLVE_OUTPUTS = ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
+                  "load_continuation")
+
+
+class TipSolve(NamedTuple):
+    """``GeneratedModel.solve_tip``'s result (copies)."""
+
+    z: np.ndarray
+    tip_position: np.ndarray
+    tip_rotation: np.ndarray
+    residual_norm: float
+    converged: bool
 
 
 @dataclass
 class GeneratedModel:
-    """A compiled library of a model's solve; call it through ``casadi.external``."""
+    """A compiled library of a model's solve, called through ctypes (module docstring)."""
 
     model: ShapeModel
     name: str
@@ -40,10 +65,13 @@ class GeneratedModel:
     """CasADi C generation wall time [s]."""
     c_size_bytes: int
     function_names: dict = field(default_factory=dict)
-    """Role ("solve", "solve_tip", ["jacobians"], ["warm_step"]) -> C symbol."""
+    """Role ("solve", "solve_tip", "graph", ["jacobians"], ["warm_step"], ["batch_chain"]) -> C symbol."""
 
     def __post_init__(self):
-        self._externals = {}
+        self._externals, self._compiled, self._slots = {}, {}, {}
+        self._lock = threading.Lock()
+        self._design = np.asarray(self.model.robot.design_vector(), dtype=float)
+        self._design.setflags(write=False)
 
     @classmethod
     def from_build(cls, model: ShapeModel, build: Build, settings: CodegenSettings,
@@ -54,45 +82,96 @@ class GeneratedModel:
                    compile_time_s=build.info["compile_time_s"], generation_time_s=build.info["generation_time_s"],
                    c_size_bytes=build.info["c_size_bytes"], function_names=function_names)
 
-    def function(self, role: str) -> ca.Function:
-        """The external Function of ``role`` (a key of ``function_names``)."""
+    def _check_role(self, role: str) -> None:
         if role not in self.function_names:
             raise ValueError(f"role must be one of {sorted(self.function_names)}, got {role!r}")
-        if role not in self._externals:
-            self._externals[role] = ca.external(self.function_names[role], str(self.library))
-        return self._externals[role]
+
+    def function(self, role: str) -> ca.Function:
+        """The ``casadi.external`` Function of ``role`` (a key of ``function_names``)."""
+        self._check_role(role)
+        with self._lock:
+            if role not in self._externals:
+                self._externals[role] = ca.external(self.function_names[role], str(self.library))
+            return self._externals[role]
+
+    def compiled(self, role: str) -> CompiledFunction:
+        """The ctypes ``CompiledFunction`` of ``role`` (opened once, shared by threads; each
+        thread calls it through its own ``compiled(role).local()`` workspace)."""
+        self._check_role(role)
+        with self._lock:
+            if role not in self._compiled:
+                f = CompiledFunction(self.library, self.function_names[role])
+                self._compiled[role] = f
+                self._slots[role] = tuple((name, f.index_in(name)) for name in f.name_in)
+            return self._compiled[role]
+
+    def evaluate(self, role: str, **inputs) -> Workspace:
+        """One call of ``role`` on this thread's workspace with ``inputs`` by name (a ``p`` is
+        ignored by a specialized library); returns the workspace (outputs valid until its next
+        call)."""
+        workspace = self.compiled(role).local()
+        buffers = workspace.inputs
+        for name, index in self._slots[role]:
+            buffers[index][:] = inputs[name]
+        workspace.run()
+        return workspace
 
     @property
     def specialized(self) -> bool:
         return self.settings.specialize
 
+    @property
+    def design_vector(self) -> np.ndarray:
+        """The design vector of the model's robot (read-only)."""
+        return self._design
+
     def _inputs(self, actuation: Actuation, loads: Loads | None, guess, robot: Robot | None):
+        """Validated numeric (q, w, p, z0)."""
         if self.specialized and robot is not None:
             raise ValueError("robot cannot be changed: this library embeds its robot's design parameters")
         q, w, p = self.model.encode(actuation, loads, robot)
         z0 = self.model.default_guess(q, w, p) if guess is None else self.model._check_guess(guess)
-        args = [q, w, z0] if self.specialized else [q, w, p, z0]
-        return q, w, p, args
+        return q, w, p, z0
 
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
-        """Solve in generated C; returns the same ``Solution`` as ``model.solve``.
+        """Solve in generated C; returns the same ``Solution`` as ``model.solve`` (a
+        ``LazySolution``: the state arrays are unpacked from the returned state matrix when first
+        read).
 
-        ``iterations`` is -1: fast_newton does not report its iteration count. No continuation
-        is attempted: a failed solve comes back with ``converged=False`` and strategy "failed".
+        ``iterations`` is -1: fast_newton does not report its iteration count. The generated
+        fallback is the fixed load ramp (``CodegenSettings.load_continuation_stages``); a failed
+        solve comes back with ``converged=False`` and strategy "failed".
         """
-        q, w, p, args = self._inputs(actuation, loads, guess, robot)
-        f = self.function("solve")
+        q, w, p, z0 = self._inputs(actuation, loads, guess, robot)
         start = time.perf_counter()
-        out = f.call(args)
+        workspace = self.evaluate("solve", q=q, w=w, p=p, z0=z0)
         elapsed = time.perf_counter() - start
-        named = dict(zip(f.name_out(), out))
-        converged = bool(float(named["converged"]) > 0.5)
-        strategy = "fast-newton+load-continuation" if float(named["load_continuation"]) > 0.5 else "fast-newton"
-        return self.model.solution_from_outputs(
-            named, named["z"], skip=("z", "backbone", "residual_norm", "converged", "load_continuation"),
-            converged=converged, residual_norm=float(named["residual_norm"]), iterations=-1,
-            strategy=strategy if converged else "failed", solve_time_s=elapsed, actuation=actuation, loads=loads,
-        )
+        out = dict(zip(workspace.function.name_out, workspace.outputs))
+        converged = bool(out["converged"][0] > 0.5)
+        strategy = "fast-newton+load-continuation" if out["load_continuation"][0] > 0.5 else "fast-newton"
+        states = np.array(workspace.out("states"))
+        extras = {name: np.array(workspace.out(name)) for name in out if name not in _SOLVE_OUTPUTS}
+        return LazySolution.deferred(
+            lambda: states, self.model.state_layout, model=self.model.name,
+            tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),
+            converged=converged, residual_norm=float(out["residual_norm"][0]), iterations=-1,
+            unknowns=out["z"].copy(), strategy=strategy if converged else "failed", solve_time_s=elapsed,
+            actuation=actuation, loads=loads, extras=extras)
+
+    def solve_tip(self, q, w, guess=None) -> TipSolve:
+        """``<name>_solve_tip`` on arrays: actuation vector ``q`` [alpha | beta] (checked by the
+        rules of ``Actuation.validate_for``), load vector ``w`` (``model.load_layout``), ``guess``
+        (default: the model's default guess). The robot is the library's."""
+        q = np.asarray(q, dtype=float)
+        validate_actuations(q.reshape(1, -1), self.model.robot, what="q")
+        w = np.asarray(w, dtype=float)
+        if w.shape != (self.model.load_size,):
+            raise ValueError(f"w must be a load vector of {self.model.load_size} numbers, got shape {w.shape}")
+        z0 = self.model.default_guess(q, w, self._design) if guess is None else self.model._check_guess(guess)
+        workspace = self.evaluate("solve_tip", q=q, w=w, p=self._design, z0=z0)
+        out = dict(zip(workspace.function.name_out, workspace.outputs))
+        return TipSolve(out["z"].copy(), out["tip_position"].copy(), np.array(workspace.out("tip_rotation")),
+                        float(out["residual_norm"][0]), bool(out["converged"][0] > 0.5))
 
     def tip_jacobians(self, solution: Solution, robot: Robot | None = None):
         """(jacobian_actuation 6x2n, compliance 6x6) from the generated C; fills ``solution``."""
@@ -100,7 +179,23 @@ class GeneratedModel:
             raise ValueError("this library was generated with with_jacobians=False")
         if not solution.converged:
             raise ValueError("solution must be converged: implicit-function derivatives need a root")
-        q, w, p, args = self._inputs(solution.actuation, solution.loads, solution.unknowns, robot)
-        jac, comp = (np.asarray(v) for v in self.function("jacobians").call(args))
+        q, w, p, z = self._inputs(solution.actuation, solution.loads, solution.unknowns, robot)
+        workspace = self.evaluate("jacobians", q=q, w=w, p=p, z=z)
+        jac, comp = np.array(workspace.out("jacobian_actuation")), np.array(workspace.out("compliance"))
         solution.jacobian_actuation, solution.compliance = jac, comp
         return jac, comp
+
+    def stepper(self, loads: Loads | None = None, guess=None, jacobian=None, robot: Robot | None = None) -> WarmStepper:
+        """A ``WarmStepper`` on ``<name>_warm_step`` under ``loads``, starting from ``guess``
+        (default zeros) and ``jacobian`` (default zeros: the first step takes a fresh one)."""
+        if not self.settings.with_warm_step:
+            raise ValueError("this library was generated with with_warm_step=False")
+        if self.specialized and robot is not None:
+            raise ValueError("robot cannot be changed: this library embeds its robot's design parameters")
+        loads = Loads() if loads is None else loads
+        if not isinstance(loads, Loads):
+            raise ValueError(f"loads must be a ctr_casadi.Loads or None, got {type(loads).__name__}")
+        p = self._design if robot is None else np.asarray(robot.design_vector(), dtype=float)
+        z0 = None if guess is None else self.model._check_guess(guess)
+        return WarmStepper(self.compiled("warm_step"), self.model.load_layout.encode(loads), p, z0, jacobian,
+                           graph=self.compiled("graph"), model=self.model)

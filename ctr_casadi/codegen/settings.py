@@ -67,6 +67,19 @@ class CodegenSettings:
     secant update after every chord step, and carry the updated matrix to the next call."""
     with_warm_step: bool = setting(True, flag())
     """Also generate ``<name>_warm_step``."""
+    with_batch_chain: bool = setting(False, flag())
+    """Also generate ``<name>_batch_chain`` (``batch_chain.batch_chain_function``: the warm step
+    chained over ``batch_block`` configurations, what ``solve_batch`` calls). Off by default: it
+    adds about 40 % to the C of a library, and ``solve_batch`` builds the library with it on first
+    use (cached by hash like every build)."""
+    batch_chord_iterations: int = setting(12, count(0))
+    """Chord steps per stage of the warm step inside ``<name>_batch_chain``. Neighbours in a
+    batch are far farther apart than controller steps: with 6 steps 90 % of the configurations of
+    a 10^6 workspace left stage 0, with 12 less than 1 % did."""
+    batch_block: int = setting(256, count(1))
+    """Configurations per call of ``<name>_batch_chain`` (its inputs are 2n x ``batch_block`` and
+    n_w x ``batch_block``). The mapped warm step keeps every carried Jacobian, n_z^2 doubles per
+    configuration of the block, in its work memory; 256 keeps it under 1 MB."""
     derivative_directions: int = setting(2, count(1))
     """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
     generated for this many directions at once and called repeatedly. Measured on the Cosserat

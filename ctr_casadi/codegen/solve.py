@@ -181,14 +181,25 @@ def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p
     return list(switch(chord[-1], z0, q, w, p, *chord))
 
 
+#: The ``CodegenSettings`` fields the solve Functions depend on (the others choose roles,
+#: configure the warm step or the compiler).
+SOLVE_FIELDS = ("tolerance", "max_iter", "specialize", "load_continuation_stages", "cold_start_load_number",
+                "chord_iterations", "derivative_directions")
+
+
+def solve_settings(settings: CodegenSettings) -> CodegenSettings:
+    """``settings`` with every field but ``SOLVE_FIELDS`` at its default: the key under which
+    two libraries (or the solve and the warm steps' full-solve stage) share one solve Function."""
+    return CodegenSettings(**{name: getattr(settings, name) for name in SOLVE_FIELDS})
+
+
 def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) -> dict[str, ca.Function]:
-    """The fast_newton solve Functions of ``model`` (cached on the model per settings).
+    """The fast_newton solve Functions of ``model`` (cached on the model per ``solve_settings``).
 
     Returns {"solve": ..., "solve_tip": ...}; with ``settings.specialize`` their inputs are
     (q, w, z0), else (q, w, p, z0).
     """
-    settings = settings or CodegenSettings()
-    # Keyed by the whole (frozen) settings: any field may change the graph.
+    settings = solve_settings(settings or CodegenSettings())
     cache = model.__dict__.setdefault("_codegen_solve_functions", {})
     if settings not in cache:
         z0, q, w, p_sym = solve_inputs(model.graph)
