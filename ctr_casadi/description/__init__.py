@@ -5,7 +5,7 @@ The first layer: it knows nothing of CasADi graphs, models or solvers.
 
 from . import presets
 from .loads import DEFAULT_GRAVITY, Loads
-from .robot import LENGTH_TOLERANCE, TUBE_PARAMETERS, Actuation, Robot, Tube, validate_actuations
+from .robot import LENGTH_TOLERANCE, TUBE_PARAMETERS, Actuation, Robot, Tube, invalid_actuations, validate_actuations
 
 __all__ = ["Actuation", "DEFAULT_GRAVITY", "LENGTH_TOLERANCE", "Loads", "Robot", "TUBE_PARAMETERS", "Tube", "presets",
-           "validate_actuations"]
+           "invalid_actuations", "validate_actuations"]

@@ -261,12 +261,25 @@ class Actuation:
         return np.array([t.length - b for t, b in zip(robot.tubes, self.beta)])
 
 
+def invalid_actuations(Q: np.ndarray, robot: Robot) -> np.ndarray:
+    """Row mask of a (K, 2n) float array [alpha | beta]: True where a row breaks a rule of
+    ``Actuation.validate_for`` (non-finite values, beta < 0, beta increasing from the innermost
+    tube out, tips l_i = L_i - beta_i increasing outward, the outermost tip not beyond the base)."""
+    n = robot.n_tubes
+    beta = Q[:, n:]
+    tips = np.array([tube.length for tube in robot.tubes]) - beta
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(Q).all(axis=1) | (beta < 0).any(axis=1) | (tips[:, -1] <= 0)
+        bad |= (beta[:, :-1] < beta[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
+        bad |= (tips[:, :-1] < tips[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
+    return bad
+
+
 def validate_actuations(actuations, robot: Robot, what: str = "actuations") -> np.ndarray:
     """Check every row of a (K, 2n) array [alpha | beta] by the rules of
-    ``Actuation.validate_for``, vectorized (finite values, beta >= 0, beta non-increasing from the
-    innermost tube out, tips l_i = L_i - beta_i non-increasing and the outermost one beyond the
-    base plate). Raises ``ValueError`` naming the first offending row, ``<what>[k]``, with the
-    rule it breaks (``validate_for``'s own message); returns the array as float64."""
+    ``Actuation.validate_for``, vectorized (``invalid_actuations``). Raises ``ValueError`` naming
+    the first offending row, ``<what>[k]``, with the rule it breaks (``validate_for``'s own
+    message); returns the array as float64."""
     n = robot.n_tubes
     try:
         Q = np.asarray(actuations, dtype=float)
@@ -274,13 +287,7 @@ def validate_actuations(actuations, robot: Robot, what: str = "actuations") -> n
         raise ValueError(f"{what} must be a (K, {2 * n}) array [alpha | beta] of numbers") from None
     if Q.ndim != 2 or Q.shape[1] != 2 * n:
         raise ValueError(f"{what} must be a (K, {2 * n}) array [alpha | beta], got shape {Q.shape}")
-    beta = Q[:, n:]
-    tips = np.array([tube.length for tube in robot.tubes]) - beta
-    with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(Q).all(axis=1) | (beta < 0).any(axis=1) | (tips[:, -1] <= 0)
-        bad |= (beta[:, :-1] < beta[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
-        bad |= (tips[:, :-1] < tips[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
-    rows = np.flatnonzero(bad)
+    rows = np.flatnonzero(invalid_actuations(Q, robot))
     if rows.size:
         k = int(rows[0])
         try:
