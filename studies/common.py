@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 
 import ctr_casadi as cc
+from ctr_casadi.description.robot import invalid_actuations
 from tqdm import tqdm
 
 STUDIES_DIR = Path(__file__).resolve().parent
@@ -109,29 +110,38 @@ def tip_error_percent(solution: cc.Solution, reference: cc.Solution) -> float:
     return 100.0 * reference.tip_error(solution) if reference.arc_length.size else float("nan")
 
 
-def random_table2_configurations(count: int, seed: int = 0) -> list[cc.Actuation]:
-    """``count`` random valid actuations of the Table 2 robot.
+#: Exposed lengths l_i = L_i - beta_i of the random Table 2 configurations [m] (rows: tubes 1..3).
+TABLE2_EXPOSED_RANGES = np.array([[0.090, 0.160], [0.060, 0.110], [0.030, 0.070]])
+
+
+def random_table2_actuations(count: int, seed: int = 0) -> np.ndarray:
+    """``count`` random valid actuations of the Table 2 robot as one (count, 6) array
+    [alpha | beta], drawn and checked as arrays (no ``Actuation`` objects).
 
     The paper does not give its 50 configurations: alpha_i uniform in [-pi, pi], and the
     exposed lengths l_i = L_i - beta_i uniform in l_1 in [90, 160] mm, l_2 in [60, 110] mm,
     l_3 in [30, 70] mm, redrawn until the ordering rules of docs/conventions.md hold (beta ordering,
-    tip ordering, beta >= 0).
+    tip ordering, beta >= 0). Each attempt takes 6 numbers of one numpy Generator (3 lengths, then
+    3 angles); attempts drawn past the count-th valid one do not change the rows returned.
     """
     robot = cc.presets.table2()
     lengths = np.array([tube.length for tube in robot.tubes])
-    ranges = np.array([[0.090, 0.160], [0.060, 0.110], [0.030, 0.070]])
+    low, high = TABLE2_EXPOSED_RANGES[:, 0], TABLE2_EXPOSED_RANGES[:, 1]
     rng = np.random.default_rng(seed)
-    configurations = []
-    while len(configurations) < count:
-        exposed = rng.uniform(ranges[:, 0], ranges[:, 1])
-        alpha = rng.uniform(-np.pi, np.pi, 3)
-        actuation = cc.Actuation(tuple(alpha), tuple(lengths - exposed))
-        try:
-            actuation.validate_for(robot)
-        except ValueError:
-            continue
-        configurations.append(actuation)
-    return configurations
+    blocks, have = [], 0
+    while have < count:
+        # About a fifth of the attempts are valid; blocks of at most 2^16 attempts stay in cache.
+        u = rng.random((min(5 * (count - have) + 64, 1 << 16), 6))
+        Q = np.hstack([-np.pi + (np.pi - -np.pi) * u[:, 3:], lengths - (low + (high - low) * u[:, :3])])
+        Q = Q[~invalid_actuations(Q, robot)]
+        blocks.append(Q)
+        have += len(Q)
+    return np.ascontiguousarray(np.vstack(blocks)[:count]) if blocks else np.zeros((0, 6))
+
+
+def random_table2_configurations(count: int, seed: int = 0) -> list[cc.Actuation]:
+    """The configurations of ``random_table2_actuations`` as ``Actuation`` objects."""
+    return [cc.Actuation.from_q(q) for q in random_table2_actuations(count, seed)]
 
 
 def box_plot(groups: dict, path: Path, ylabel: str, title: str, reference_lines: dict | None = None,

@@ -1,12 +1,15 @@
 """Workspace and design sweeps at scale.
 
-    python -m studies.workspace_sweep.run [--quick] [--output DIR] [--samples N]
+    python -m studies.workspace_sweep.run [--quick] [--output DIR] [--samples N] [--tip-load F]
         [--dask-local WORKERS | --dask-address tcp://host:8786] [--starts K]
 
-1. Workspace: N (default 1e6) random configurations of the Table 2 robot, unloaded, solved by the
-   generated C solve of the PCS model (``ctr_casadi.codegen`` + ``ctr_casadi.batch.solve_batch``,
-   threads) in chunks; the converged tips are drawn as a point cloud (PNG) and logged to Rerun
-   (``ctr_casadi.rerun_logging``: ``workspace.rrd``).
+1. Workspace: N (default 1e6) random configurations of the Table 2 robot, drawn as one (N, 6)
+   array (``studies.common.random_table2_actuations``: no ``Actuation`` objects), unloaded or
+   under a tip force, solved by the vector batch (``ctr_casadi.apps.batch.solve_batch`` on the
+   PCS model's generated library: neighbour order, the chained warm step, one chunk per thread);
+   the converged tips are drawn as a point cloud (PNG) and logged to Rerun
+   (``ctr_casadi.apps.rerun_logging``: ``workspace.rrd``). The table reports configurations per
+   second and the time split: sampling, ordering, solve.
 2. Design sweep: K starts of the design NLP of ``studies.design_optimization`` (random designs
    around Table 2) run in parallel, in local processes and/or on Dask (``dask.distributed``: a
    ``LocalCluster`` here, a real scheduler by address). The same function runs in both places.
@@ -23,7 +26,7 @@ import numpy as np
 
 import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
-from studies.common import Progress, environment_note, parse_arguments, random_table2_configurations, write_table
+from studies.common import environment_note, parse_arguments, random_table2_actuations, write_table
 from studies.design_optimization.problem import DesignProblem, DesignSettings, optimize_from
 
 NAME = "workspace_sweep"
@@ -31,9 +34,10 @@ NAME = "workspace_sweep"
 
 def _arguments(parser) -> None:
     parser.add_argument("--samples", type=int, default=None, help="workspace configurations (default 1e6, quick 2000)")
-    parser.add_argument("--chunk", type=int, default=20000, help="configurations per batch call")
-    parser.add_argument("--threads", type=int, default=2, help="threads of the batch map")
+    parser.add_argument("--threads", type=int, default=2, help="threads of the batch")
     parser.add_argument("--pieces", type=int, default=3, help="PCS pieces per section of the workspace model")
+    parser.add_argument("--tip-load", type=float, default=0.0,
+                        help="force [N] along -y on the innermost tube's tip (default 0: unloaded)")
     parser.add_argument("--starts", type=int, default=None, help="starts of the design sweep (default 4, quick 2)")
     dask = parser.add_mutually_exclusive_group()
     dask.add_argument("--dask-local", type=int, metavar="WORKERS", default=None, help="also run the sweep on a Dask LocalCluster")
@@ -42,36 +46,60 @@ def _arguments(parser) -> None:
 
 
 # --- workspace ------------------------------------------------------------------------------
-def sample_workspace(count: int, seed: int) -> list[cc.Actuation]:
-    """``count`` random valid Table 2 actuations (``studies.common.random_table2_configurations``)."""
-    return random_table2_configurations(count, seed=seed)
+def workspace_model(pieces: int) -> PCSModel:
+    """PCS order 2 on the Table 2 robot; no point-force slots (the sweep applies none)."""
+    return PCSModel(cc.presets.table2(), pieces_per_section=pieces, point_force_slots=0)
 
 
-def solve_workspace(actuations, pieces: int, chunk: int, threads: int, use_codegen: bool, progress: Progress | None):
-    """Tips of every actuation through the batch solve; returns (tips, converged, info)."""
+def workspace_loads(tip_load: float) -> cc.Loads:
+    return cc.Loads(tip_forces={0: (0.0, -tip_load, 0.0)}) if tip_load else cc.Loads()
+
+
+def solve_workspace(Q: np.ndarray, pieces: int, threads: int, use_codegen: bool, tip_load: float):
+    """Tips of every row of Q (N, 6) through the vector batch; returns (BatchResult, info)."""
     from ctr_casadi import codegen
     from ctr_casadi.apps.batch import solve_batch
 
-    model = PCSModel(cc.presets.table2(), pieces_per_section=pieces)
+    model = workspace_model(pieces)
     info = {"pieces_per_section": pieces, "threads": threads}
     if use_codegen:
         start = time.perf_counter()
-        solver = codegen.generate(model, with_jacobians=False, load_continuation_stages=0)
-        info["solver"] = "generated C (fast_newton), " + ("compiled" if solver.rebuilt else "cached build")
+        solver = codegen.generate(model, with_jacobians=False, with_batch_chain=True)
+        info["solver"] = "generated C, chained warm step, " + ("compiled" if solver.rebuilt else "cached build")
         info["codegen_time_s"] = time.perf_counter() - start
     else:
         solver = model
-        info["solver"] = "CasADi VM (fast_newton)"
-    tips, converged, solve_time = [], [], 0.0
-    for begin in range(0, len(actuations), chunk):
-        result = solve_batch(solver, actuations[begin : begin + chunk], None, threads=threads)
-        tips.append(result.tip_position)
-        converged.append(result.converged)
-        solve_time += result.solve_time_s
-        if progress is not None:
-            progress.step(f"{begin + len(result.converged)} solved")
-    info["batch_solve_time_s"] = solve_time
-    return np.vstack(tips), np.concatenate(converged), info
+        info["solver"] = "CasADi VM (fast_newton from the default guess)"
+    result = solve_batch(solver, Q, workspace_loads(tip_load), threads=threads)
+    return result, info
+
+
+def workspace_summary(result, info: dict, sampling_time: float, tip_load: float) -> dict:
+    """The workspace table's row: counts, configurations per second, the time split, tip ranges."""
+    good = result.tip_position[result.converged]
+    count = len(result)
+    ordering = result.timings.get("ordering_s", 0.0)
+    total = sampling_time + ordering + result.solve_time_s
+    stages = np.bincount(result.stage + 1, minlength=5)  # -1 (not chained), 0, 1, 2, 3 (re-solved cold)
+    radial = np.hypot(good[:, 0], good[:, 1])
+    row = {
+        "configurations": count, "converged": int(result.converged.sum()),
+        "converged_percent": 100.0 * result.converged.mean(), "solver": info["solver"], "tip_load_N": tip_load,
+        "pieces_per_section": info["pieces_per_section"], "threads": info["threads"],
+        "sampling_time_s": sampling_time, "ordering_time_s": ordering, "solve_time_s": result.solve_time_s,
+        "configurations_per_s": count / total, "solve_configurations_per_s": count / result.solve_time_s,
+        "stages_0_1_2_cold": "/".join(str(int(n)) for n in stages[1:]),
+        "x_range_mm": f"{1e3 * good[:, 0].min():.1f} .. {1e3 * good[:, 0].max():.1f}",
+        "y_range_mm": f"{1e3 * good[:, 1].min():.1f} .. {1e3 * good[:, 1].max():.1f}",
+        "z_range_mm": f"{1e3 * good[:, 2].min():.1f} .. {1e3 * good[:, 2].max():.1f}",
+        "max_radial_mm": 1e3 * radial.max(),
+    }
+    if result.method == "chain":
+        chained = result.stage >= 0
+        row["mean_chord_steps"] = float(result.chord_steps[chained & (result.stage < 2)].mean())
+    if "codegen_time_s" in info:
+        row["codegen_time_s"] = info["codegen_time_s"]
+    return row
 
 
 def plot_workspace(tips: np.ndarray, path) -> None:
@@ -89,7 +117,7 @@ def plot_workspace(tips: np.ndarray, path) -> None:
         ax.set_ylabel("xyz"[j] + " [mm]")
         ax.set_title(f"workspace, {name} projection")
         ax.set_aspect("equal")
-    fig.suptitle(f"Table 2 robot, unloaded: {len(tips)} converged tips (PCS, generated C batch)")
+    fig.suptitle(f"Table 2 robot: {len(tips)} converged tips (PCS, vector batch)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -172,35 +200,22 @@ def main(argv=None) -> dict:
     """Run both sweeps; returns a summary dict (also written as summary.json)."""
     args = parse_arguments(NAME, __doc__.splitlines()[0], argv, _arguments)
     samples = args.samples or (2000 if args.quick else 1_000_000)
-    chunk = min(args.chunk, samples)
     summary = {"quick": bool(args.quick), "environment": environment_note()}
 
     # 1. workspace
     start = time.perf_counter()
-    actuations = sample_workspace(samples, args.seed)
+    Q = random_table2_actuations(samples, args.seed)
     sampling_time = time.perf_counter() - start
-    progress = Progress(-(-samples // chunk), "workspace", not args.no_progress)
-    tips, converged, info = solve_workspace(actuations, args.pieces, chunk, args.threads, not args.no_codegen, progress)
-    good = tips[converged]
+    result, info = solve_workspace(Q, args.pieces, args.threads, not args.no_codegen, args.tip_load)
+    good = result.tip_position[result.converged]
     np.save(args.output / "workspace_tips.npy", good)
     plot_workspace(good, args.output / "workspace.png")
-    example = PCSModel(cc.presets.table2(), pieces_per_section=args.pieces).solve(actuations[0])
+    model = workspace_model(args.pieces)
+    example = model.solve(cc.Actuation.from_q(Q[0]), workspace_loads(args.tip_load))
     log_rerun(good, args.output / "workspace.rrd", example)
-    radial = np.hypot(good[:, 0], good[:, 1])
-    workspace_row = {
-        "configurations": samples, "converged": int(converged.sum()),
-        "converged_percent": 100.0 * converged.mean(), "solver": info["solver"],
-        "pieces_per_section": args.pieces, "threads": args.threads,
-        "sampling_time_s": sampling_time, "batch_solve_time_s": info["batch_solve_time_s"],
-        "us_per_configuration": 1e6 * info["batch_solve_time_s"] / samples,
-        "x_range_mm": f"{1e3 * good[:, 0].min():.1f} .. {1e3 * good[:, 0].max():.1f}",
-        "y_range_mm": f"{1e3 * good[:, 1].min():.1f} .. {1e3 * good[:, 1].max():.1f}",
-        "z_range_mm": f"{1e3 * good[:, 2].min():.1f} .. {1e3 * good[:, 2].max():.1f}",
-        "max_radial_mm": 1e3 * radial.max(),
-    }
-    if "codegen_time_s" in info:
-        workspace_row["codegen_time_s"] = info["codegen_time_s"]
-    write_table([workspace_row], args.output / "workspace", title="Workspace of the Table 2 robot (unloaded)")
+    workspace_row = workspace_summary(result, info, sampling_time, args.tip_load)
+    load_note = f"tip load {args.tip_load:g} N" if args.tip_load else "unloaded"
+    write_table([workspace_row], args.output / "workspace", title=f"Workspace of the Table 2 robot ({load_note})")
     summary["workspace"] = workspace_row
 
     # 2. design sweep
