@@ -10,7 +10,6 @@ from ctr_casadi.apps.ordering import hilbert_order
 from ctr_casadi.description.robot import invalid_actuations
 
 STEPS = 4
-BLOCK = 16  # small blocks: 2 chunks of 20 configurations = a full block and a partial one each
 TIP_FORCE = 0.005  # [N] light enough for direct Newton from the zero guess (load number < 1)
 EXPOSED = np.array([[0.090, 0.160], [0.060, 0.110], [0.030, 0.070]])  # studies.common's ranges [m]
 
@@ -22,8 +21,9 @@ def model():
 
 @pytest.fixture(scope="module")
 def chained(model, tmp_path_factory):
+    # The session's build folder: the library the benchmark's smoke test uses too.
     return cc.codegen.generate(model, out_dir=tmp_path_factory.getbasetemp() / "ctr_casadi_build",
-                               with_batch_chain=True, batch_block=BLOCK)
+                               with_batch_chain=True)
 
 
 def configurations(count: int, seed: int, robot) -> np.ndarray:
@@ -51,17 +51,19 @@ def assert_same_roots(batch, reference):
 
 
 def test_chain_equals_one_by_one_solves(model, chained):
-    Q = configurations(40, 1, model.robot)
+    # 2 chunks of 300 rows: a full block of 256 and a partial one each.
+    assert chained.compiled("batch_chain").sparsity_in[0].ncol == 256
+    Q = configurations(600, 1, model.robot)
     result = solve_batch(chained, Q, tip_load(), threads=2)
-    assert result.method == "chain" and len(result) == 40
-    assert result.unknowns.shape == (40, model.n_unknowns) and result.tip_position.shape == (40, 3)
-    assert result.tip_rotation.shape == (40, 3, 3) and result.stage.shape == (40,)
+    assert result.method == "chain" and len(result) == 600
+    assert result.unknowns.shape == (600, model.n_unknowns) and result.tip_position.shape == (600, 3)
+    assert result.tip_rotation.shape == (600, 3, 3) and result.stage.shape == (600,)
     assert set(result.stage) <= {0, 1, 2, 3} and (result.stage == 0).any()
     # One by one: the generated solve from the zero guess, the same C as GeneratedModel.solve.
     one_by_one = solve_batch(chained, Q, tip_load(), guesses=np.zeros(model.n_unknowns))
     assert one_by_one.method == "guesses" and (one_by_one.stage == -1).all()
     assert_same_roots(result, one_by_one)
-    for k in (0, 17, 39):
+    for k in (0, 299, 599):
         single = chained.solve(cc.Actuation.from_q(Q[k]), tip_load())
         np.testing.assert_array_equal(single.tip_position, one_by_one.tip_position[k])
         python = model.solve(cc.Actuation.from_q(Q[k]), tip_load())
@@ -71,19 +73,19 @@ def test_chain_equals_one_by_one_solves(model, chained):
 
 
 def test_per_configuration_loads(model, chained):
-    Q = configurations(24, 2, model.robot)
+    Q = configurations(300, 2, model.robot)  # one thread: a full block of 256 rows, then 44
     rng = np.random.default_rng(3)
-    forces = rng.uniform(-TIP_FORCE, TIP_FORCE, (24, 3)) / np.sqrt(3)
+    forces = rng.uniform(-TIP_FORCE, TIP_FORCE, (300, 3)) / np.sqrt(3)
     load_list = [cc.Loads(tip_forces={0: tuple(f)}) for f in forces]
     W = np.array([model.load_layout.encode(load) for load in load_list])
-    result = solve_batch(chained, Q, W)
+    result = solve_batch(chained, Q, W, threads=1)
     assert result.method == "chain"
     one_by_one = solve_batch(chained, Q, W, guesses=np.zeros(model.n_unknowns))
     assert_same_roots(result, one_by_one)
-    listed = solve_batch(chained, [cc.Actuation.from_q(q) for q in Q], load_list)
+    listed = solve_batch(chained, [cc.Actuation.from_q(q) for q in Q], load_list, threads=1)
     np.testing.assert_array_equal(listed.tip_position, result.tip_position)
     # The same loads for all rows is not the same batch.
-    assert np.abs(solve_batch(chained, Q, W[0]).tip_position - result.tip_position).max() > 1e-6
+    assert np.abs(solve_batch(chained, Q, W[0], threads=1).tip_position - result.tip_position).max() > 1e-6
 
 
 def test_compiled_and_vm_batches_agree(model, chained):

@@ -1,0 +1,49 @@
+"""The pure C timing harness (``examples/c/bench_harness.c``): dlopen a generated library, call one
+function over records of its inputs, time every call with CLOCK_MONOTONIC."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..codegen import GeneratedModel
+
+HARNESS_SOURCE = Path(__file__).resolve().parents[2] / "examples" / "c" / "bench_harness.c"
+
+
+def compile_harness(build_dir: Path, compiler: str) -> Path:
+    """The harness executable in ``build_dir`` (compiled every run: it is small)."""
+    build_dir.mkdir(parents=True, exist_ok=True)
+    executable = build_dir / "bench_harness"
+    subprocess.run([compiler, "-O2", str(HARNESS_SOURCE), "-o", str(executable), "-ldl", "-lm"], check=True)
+    return executable
+
+
+def records(generated: GeneratedModel, role: str, rows: list[dict]) -> list[np.ndarray]:
+    """One input record per row: the role's inputs (by name, in its order) concatenated; a
+    missing ``p`` of a specialized library is skipped."""
+    names = generated.compiled(role).name_in
+    return [np.concatenate([np.ravel(row[name], order="F") for name in names]) for row in rows]
+
+
+def run_harness(harness: Path, generated: GeneratedModel, role: str, inputs: list[np.ndarray], mode: str,
+                repeats: int) -> tuple[dict, dict]:
+    """Time ``role`` over the records ``inputs`` in ``mode`` (cold, warm, fixed, carry, carry2:
+    see the harness source); returns (stats: median_us, mean_us, min_us, calls, converged,
+    records; outputs of the last repetition by name, one row per record)."""
+    function = generated.compiled(role)
+    sizes = [s.nnz for s in function.sparsity_out]
+    with tempfile.TemporaryDirectory() as tmp:
+        source, target = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
+        np.concatenate([[len(inputs)], np.concatenate(inputs)]).astype(np.float64).tofile(source)
+        done = subprocess.run(
+            [str(harness), str(generated.library), generated.function_names[role], mode, str(source), str(target),
+             str(repeats)], capture_output=True, text=True, check=True)
+        flat = np.fromfile(target, dtype=np.float64).reshape(len(inputs), sum(sizes))
+    offsets = np.cumsum([0] + sizes)
+    outputs = {name: flat[:, offsets[k]:offsets[k + 1]] for k, name in enumerate(function.name_out)}
+    return json.loads(done.stdout), outputs

@@ -1,0 +1,26 @@
+"""The benchmark's smoke run: every row measured, each time next to its ratio to the baseline,
+the machine in the header, the table written to the build folder (never to docs/ unless asked)."""
+
+from ctr_casadi import bench
+from ctr_casadi.bench.table import ROWS
+
+
+def test_quick_benchmark_writes_its_table(tmp_path, tmp_path_factory):
+    # The test suite's small Cosserat model: its libraries are the ones the codegen tests build.
+    build_dir = tmp_path_factory.getbasetemp() / "ctr_casadi_build"
+    docs_before = bench.DOCS_TABLE.read_text()
+    output = tmp_path / "benchmark.md"
+    table = bench.main(["--quick", "--models", "Cosserat, 4 steps", "--steps", "4", "--batch", "24",
+                        "--build-dir", str(build_dir), "--output", str(output)])
+    assert output.read_text() == table
+    assert bench.DOCS_TABLE.read_text() == docs_before
+    assert "logical cores, load average" in table
+    lines = {line.split(" | ")[0].lstrip("| "): line for line in table.splitlines() if line.startswith("| ")}
+    assert "one C residual evaluation (baseline, `<name>_graph`)" in lines
+    assert "(1.0x)" in lines["one C residual evaluation (baseline, `<name>_graph`)"]
+    for key, kind in ROWS:
+        label = bench.table.LABELS.get(key, key)
+        assert label in lines and "n/a" not in lines[label], key
+        if kind == "time":
+            assert lines[label].rstrip(" |").endswith("x)"), key
+    assert "| C warm step converged | 4/4 |" in table
