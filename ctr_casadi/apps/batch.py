@@ -30,9 +30,7 @@ from ..codegen import CodegenSettings, GeneratedModel, solve_functions
 from ..description.loads import Loads
 from ..description.robot import Actuation, validate_actuations
 from ..models.base import ShapeModel
-from .vector_batch import chain_solve, result_arrays, tip_solves
-
-ORDERS = ("hilbert", "given")
+from .vector_batch import ChainSettings, chain_solve, result_arrays, tip_solves
 
 
 @dataclass
@@ -56,15 +54,17 @@ class BatchResult:
     stage: np.ndarray | None = None
     """(K,) int: the chained warm step's stage that returned the row (0: chord steps with the
     carried Jacobian, 1: a fresh Jacobian then chord steps, 2: the full solve from the
-    neighbour's z), 3: re-solved cold after the chain missed, -1: solved on its own (not chained)."""
+    neighbour's z), 3: re-solved cold after the chain missed, -1: solved on its own (not chained:
+    from its guess, or cold because its load number is above ``ChainSettings.max_load_number``)."""
     chord_steps: np.ndarray | None = None
     """(K,) int: chord steps of the returning stage (-1 where none: stages 2, 3, -1)."""
     method: str = "map"
     """"chain" (generated warm-step chain), "guesses" (generated solve from each guess) or "map"
     (CasADi virtual machine)."""
     timings: dict = field(default_factory=dict)
-    """Wall times [s]: "validation_s", "ordering_s", "chain_s", "retry_s"; "chain_cpu_s" (thread
-    CPU time of each chunk) and "chain_failed" (rows the chain did not converge) for the chain."""
+    """Wall times [s]: "validation_s", "ordering_s", "chain_s", "retry_s" (the cold solves after the
+    chain); for the chain also "chain_cpu_s" (thread CPU time of each chunk), "chain_failed" (rows
+    the chain did not converge) and "not_chained" (rows over the load-number limit)."""
 
     def __len__(self) -> int:
         return len(self.converged)
@@ -171,8 +171,8 @@ def map_solve(model: ShapeModel, Q, W, guesses, threads: int, settings: CodegenS
 
 
 def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
-                settings: CodegenSettings | None = None, order: str = "hilbert", weights=None,
-                retry_cold: bool = True) -> BatchResult:
+                settings: CodegenSettings | None = None, chain: ChainSettings | None = None,
+                weights=None) -> BatchResult:
     """Solve every configuration of ``actuations`` under ``loads`` (module docstring).
 
     ``model``: a ``GeneratedModel`` (compiled C through ctypes) or a ``ShapeModel`` (CasADi
@@ -181,9 +181,9 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
     ``Loads`` per configuration. ``guesses``: None, one guess for all, or (K, n_z); with a
     ``GeneratedModel`` they switch the chain off (each row is solved from its guess).
     ``settings`` (tolerance, max_iter, ...) apply to a ``ShapeModel`` only; a ``GeneratedModel``
-    uses the settings it was generated with. Chain only: ``order`` "hilbert" (neighbour order,
-    default) or "given" (chain the rows as they come, e.g. a path); ``weights`` (2n,) of the
-    order (default: measured sensitivities); ``retry_cold`` re-solves the chain's misses cold.
+    uses the settings it was generated with. ``chain`` (``ChainSettings``: order, the load-number
+    limit of chaining, cold retries) and ``weights`` (2n positive weights of the Hilbert order;
+    default: measured sensitivities) apply to the chain only.
     """
     if isinstance(model, GeneratedModel):
         shape_model = model.model
@@ -193,8 +193,9 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
         raise ValueError(f"model must be a ShapeModel or GeneratedModel, got {type(model).__name__}")
     if isinstance(threads, bool) or int(threads) != threads or threads < 1:
         raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
-    if order not in ORDERS:
-        raise ValueError(f"order must be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
+    chain = ChainSettings() if chain is None else chain
+    if not isinstance(chain, ChainSettings):
+        raise ValueError(f"chain must be a ChainSettings or None, got {type(chain).__name__}")
     threads = int(threads)
     start = time.perf_counter()
     Q = actuation_array(actuations, shape_model)
@@ -212,7 +213,7 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
         out, method = result_arrays(len(Q), shape_model.n_unknowns), "guesses"
         tip_solves(model, np.arange(len(Q)), Q, W, G, out, threads)
     else:
-        out, chain_timings = chain_solve(model, Q, W, threads, order, weights, retry_cold)
+        out, chain_timings = chain_solve(model, Q, W, threads, chain, weights)
         method = "chain"
         timings.update(chain_timings)
     elapsed = time.perf_counter() - start

@@ -11,8 +11,9 @@ The chain (``chain_solve``):
    array's block of B rows IS the m x B column-major input or output of that call, so blocks
    are passed and written in place by pointer; the threads' calls run in parallel (ctypes
    releases the GIL);
-4. re-solves cold (``<name>_solve_tip`` from the default guess) whatever the chain did not
-   converge;
+4. solves cold (``<name>_solve_tip`` from the default guess, as ``GeneratedModel.solve``) the
+   rows the chain skipped because their load number exceeds ``ChainSettings.max_load_number``,
+   and re-solves cold whatever the chain did not converge;
 5. returns the rows in the caller's order.
 """
 
@@ -20,11 +21,39 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..codegen import BATCH_CHAIN_OUTPUTS, CompiledFunction, GeneratedModel, with_batch_chain
+from ..description.validation import flag, number, one_of, setting, validate_fields
 from .ordering import hilbert_order, sensitivity_weights
+
+#: How the rows are ordered for the chain.
+ORDERS = ("hilbert", "given")
+
+
+@dataclass(frozen=True)
+class ChainSettings:
+    """How ``solve_batch`` chains a generated library's warm step over a batch."""
+
+    order: str = setting("hilbert", one_of(*ORDERS))
+    """"hilbert": along a Hilbert curve of the actuation space, weighted by sensitivity
+    (``ordering``), so each row starts warm from a neighbour; "given": the rows as they come
+    (already a path)."""
+    max_load_number: float = setting(10.0, number(0.0, finite=False))
+    """Rows whose load number (``ShapeModel.load_number_function``) exceeds this are not chained
+    but solved cold, as ``GeneratedModel.solve`` solves them: under large loads a robot can have
+    several equilibria, and a warm start from a neighbour can follow another one than the cold
+    solve's load continuation reaches. On 400 neighbouring Table 2 configurations under the Table 3
+    forces scaled by 0.1 / 0.25 / 0.5 / 1 (load numbers 4-6 / 9-15 / 19-31 / 50-62; Cosserat, 4
+    RK4 steps), 0 / 0 / 4 / 15 of the rows both converged ended on another equilibrium in the
+    chain than in the cold solve. ``inf`` chains every row."""
+    retry_cold: bool = setting(True, flag())
+    """Re-solve cold (from the default guess) the rows the chain did not converge."""
+
+    def __post_init__(self):
+        validate_fields(self)
 
 #: Per-configuration outputs of the chain, and the result arrays they are written into.
 ROW_OUTPUTS = BATCH_CHAIN_OUTPUTS[2:]
@@ -95,7 +124,7 @@ def _partial_block(workspace, slots: dict, Qs, Ws, lo: int, hi: int, block: int,
         target[...] = workspace.outputs[slots[name]].reshape(block, -1)[: hi - lo].reshape(target.shape)
 
 
-def _chain_chunk(chain: CompiledFunction, lo: int, hi: int, Qs, Ws, p, z_start, out: dict) -> float:
+def _chain_chunk(chain: CompiledFunction, lo: int, hi: int, Qs, Ws, p, z_start, limit: float, out: dict) -> float:
     """Rows [lo, hi) of the ordered arrays through the chain, block by block, on a workspace of
     its own, starting from ``z_start`` and J = 0 (the first step takes a fresh Jacobian, or the
     full solve); returns the thread's CPU time [s]."""
@@ -106,6 +135,7 @@ def _chain_chunk(chain: CompiledFunction, lo: int, hi: int, Qs, Ws, p, z_start, 
     slots.update({name: chain.index_out(name) for name in ROW_OUTPUTS})
     if "p" in slots:
         workspace.inputs[slots["p"]][:] = p
+    workspace.inputs[slots["max_load_number"]][:] = limit
     if Ws.ndim == 1:
         workspace.inputs[slots["w"]][:] = np.tile(Ws, block)  # one load for all: filled once
     z0, J0 = workspace.inputs[slots["z0"]], workspace.inputs[slots["J0"]]
@@ -141,14 +171,14 @@ def batch_order(generated: GeneratedModel, Q, W, weights, threads: int) -> np.nd
     return hilbert_order(Q, weights)
 
 
-def chain_solve(generated: GeneratedModel, Q, W, threads: int, order: str, weights, retry_cold: bool):
+def chain_solve(generated: GeneratedModel, Q, W, threads: int, settings: ChainSettings, weights):
     """The chained warm step over every row (module docstring); returns (rows by output name in
     the caller's order, timings)."""
     chain = with_batch_chain(generated).compiled("batch_chain")
     model, K = generated.model, len(Q)
     timings = {}
     start = time.perf_counter()
-    perm = batch_order(generated, Q, W, weights, threads) if order == "hilbert" else np.arange(K)
+    perm = batch_order(generated, Q, W, weights, threads) if settings.order == "hilbert" else np.arange(K)
     Qs = np.ascontiguousarray(Q[perm])
     Ws = np.ascontiguousarray(W[perm]) if W.ndim == 2 else np.ascontiguousarray(W)
     timings["ordering_s"] = time.perf_counter() - start
@@ -159,16 +189,18 @@ def chain_solve(generated: GeneratedModel, Q, W, threads: int, order: str, weigh
     start = time.perf_counter()
     with ThreadPoolExecutor(max_workers=len(chunks)) as pool:
         futures = [pool.submit(_chain_chunk, chain, lo, hi, Qs, Ws, p, model.default_guess(Qs[lo], _load_row(Ws, lo), p),
-                               out) for lo, hi in chunks]
+                               settings.max_load_number, out) for lo, hi in chunks]
         timings["chain_cpu_s"] = [future.result() for future in futures]
     timings["chain_s"] = time.perf_counter() - start
-    failed = np.flatnonzero(out["converged"] < 0.5)
+    skipped = np.flatnonzero(out["stage"] == -1)
+    failed = np.flatnonzero((out["converged"] < 0.5) & (out["stage"] != -1))
     start = time.perf_counter()
-    if retry_cold and failed.size:
+    tip_solves(generated, skipped, Qs, Ws, None, out, threads)
+    if settings.retry_cold and failed.size:
         tip_solves(generated, failed, Qs, Ws, None, out, threads)
         out["stage"][failed] = 3
     timings["retry_s"] = time.perf_counter() - start
-    timings["chain_failed"] = int(failed.size)
+    timings["chain_failed"], timings["not_chained"] = int(failed.size), int(skipped.size)
     inverse = np.empty(K, dtype=np.int64)
     inverse[perm] = np.arange(K)
     return {name: value[inverse] for name, value in out.items()}, timings

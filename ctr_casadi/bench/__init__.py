@@ -8,7 +8,7 @@ forces it measures, in one run (``measurements``): the baseline (one call of the
 in the pure C harness, ``harness``), the C warm step carrying z and J, the same step from Python
 (``WarmStepper``, ctypes), the full generated solve warm in C and from Python
 (``GeneratedModel.solve``), ``model.solve`` in CasADi's virtual machine, cold C solves, the
-vector batch (``solve_batch``), the tip error against Cosserat with 160 steps per segment, and the
+vector batch (``solve_batch`` under a 0.02 N tip load), the tip error against Cosserat with 160 steps per segment, and the
 C size and compile time. The table (``table``) names the machine and its load at the start.
 
 Writes ``<build dir>/benchmark.md`` (``--output`` elsewhere); ``--write-docs`` also updates
@@ -25,7 +25,7 @@ from pathlib import Path
 from ..codegen import CodegenSettings, default_build_dir
 from ..description import presets
 from ..models.cosserat import CosseratModel
-from .cases import MODEL_CASES, QUICK, QUICK_CASE, SMOKE_CASES, BenchSettings, actuation_path
+from .cases import MODEL_CASES, QUICK, QUICK_CASE, SMOKE_CASES, BenchSettings, actuation_path, workspace_slice
 from .harness import compile_harness
 from .measurements import bench_model
 from .table import machine, markdown_table
@@ -79,10 +79,11 @@ def main(argv=None) -> str:
     robot, loads = presets.table2(), presets.table3_loads()
     path = actuation_path(settings.path_steps)
     reference_tip = CosseratModel(robot, steps_per_segment=160).solve(path[0], loads).tip_position
+    batch = workspace_slice(settings.batch_size, robot, settings.batch_density)
     rows = []
     for label, make in cases.items():
         print(f"benchmarking {label} ...", flush=True)
-        rows.append(bench_model(label, make(robot), settings, harness, build_dir, path, loads, reference_tip))
+        rows.append(bench_model(label, make(robot), settings, harness, build_dir, path, loads, reference_tip, batch))
     table = markdown_table(rows, settings, host, "Table 3 tip forces")
     print(table)
     outputs = [args.output or build_dir / "benchmark.md"] + ([DOCS_TABLE] if args.write_docs else [])

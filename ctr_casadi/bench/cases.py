@@ -7,7 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..apps.ordering import hilbert_order
 from ..codegen import CodegenSettings
+from ..description.loads import Loads
 from ..description.robot import Actuation, Robot, invalid_actuations
 from ..description.validation import count, setting, validate_fields
 from ..models.cosserat import CosseratModel
@@ -25,7 +27,10 @@ class BenchSettings:
     cold_every: int = setting(10, count(1))
     """Cold solves at every this-many-th configuration of the path."""
     batch_size: int = setting(4000, count(1))
-    """Random configurations of the vector batch."""
+    """Configurations of the vector batch."""
+    batch_density: int = setting(1_000_000, count(1))
+    """The vector batch is a contiguous slice, in Hilbert order, of this many random
+    configurations: its neighbours are as far apart as in a workspace sweep of that size."""
     threads: int = setting(2, count(1))
     """Threads of the vector batch."""
     baseline_calls: int = setting(50, count(1))
@@ -36,7 +41,9 @@ class BenchSettings:
 
 
 #: The quick smoke run's settings (``--quick``).
-QUICK = BenchSettings(path_steps=10, repeats=1, cold_every=10, batch_size=300, baseline_calls=10)
+QUICK = BenchSettings(path_steps=10, repeats=1, cold_every=10, batch_size=300, batch_density=100_000, baseline_calls=10)
+#: The vector batch's load: the workspace sweep's 0.02 N along -y on the innermost tube's tip.
+BATCH_LOADS = Loads(tip_forces={0: (0.0, -0.02, 0.0)})
 
 #: Every benchmarked model, by column label (the Table 2 robot is passed in).
 MODEL_CASES = {
@@ -96,3 +103,11 @@ def random_configurations(size: int, robot: Robot, seed: int = 0) -> np.ndarray:
         rows.append(Q[~invalid_actuations(Q, robot)])
         have += len(rows[-1])
     return np.ascontiguousarray(np.vstack(rows)[:size])
+
+
+def workspace_slice(size: int, robot: Robot, density: int, seed: int = 0) -> np.ndarray:
+    """``size`` configurations from the middle of the Hilbert order of ``density`` random ones
+    (at least ``size``): a batch as dense as a sweep of ``density`` configurations."""
+    Q = random_configurations(max(size, density), robot, seed)
+    middle = (len(Q) - size) // 2
+    return np.ascontiguousarray(Q[hilbert_order(Q)[middle:middle + size]])

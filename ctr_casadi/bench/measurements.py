@@ -14,7 +14,7 @@ from ..codegen import GeneratedModel, generate, with_batch_chain
 from ..description.loads import Loads
 from ..description.robot import Actuation
 from ..models.base import ShapeModel
-from .cases import BenchSettings, codegen_directions, random_configurations
+from .cases import BATCH_LOADS, BenchSettings, codegen_directions
 from .harness import records, run_harness
 
 
@@ -119,12 +119,11 @@ def python_compiled_rows(run: ModelRun, warm_step_tips: np.ndarray) -> dict:
     return row
 
 
-def batch_rows(run: ModelRun) -> dict:
-    """The vector batch (``solve_batch``: neighbour order, chained warm step, threads) on random
-    configurations; also builds (or finds) the library with the batch chain."""
+def batch_rows(run: ModelRun, Q: np.ndarray) -> dict:
+    """The vector batch (``solve_batch``: neighbour order, chained warm step, threads) on the
+    configurations Q under ``BATCH_LOADS``; also builds (or finds) the library with the chain."""
     chained = with_batch_chain(run.generated)
-    Q = random_configurations(run.settings.batch_size, run.model.robot)
-    result = solve_batch(chained, Q, run.loads, threads=run.settings.threads)
+    result = solve_batch(chained, Q, BATCH_LOADS, threads=run.settings.threads)
     stages = np.bincount(result.stage + 1, minlength=5)[1:]
     return {
         "vector batch, per configuration": 1e6 * result.solve_time_s / len(result),
@@ -138,7 +137,7 @@ def batch_rows(run: ModelRun) -> dict:
 
 
 def bench_model(label: str, model: ShapeModel, settings: BenchSettings, harness: Path, build_dir: Path,
-                path: list[Actuation], loads: Loads, reference_tip: np.ndarray) -> dict:
+                path: list[Actuation], loads: Loads, reference_tip: np.ndarray, batch: np.ndarray) -> dict:
     """Every row of one model column (a dict of table cells; times in us)."""
     directions = codegen_directions(label)
     generated = generate(model, out_dir=build_dir, derivative_directions=directions)
@@ -150,5 +149,5 @@ def bench_model(label: str, model: ShapeModel, settings: BenchSettings, harness:
     row.update(baseline_row(run))
     row.update(c_rows(run))
     row.update(python_compiled_rows(run, row.pop("_warm_step_tips")))
-    row.update(batch_rows(run))
+    row.update(batch_rows(run, batch))
     return row

@@ -59,8 +59,10 @@ NOTES = [
     "*model.solve*: the Python solve in CasADi's virtual machine (Newton with continuation), warm.",
     "- *C cold*: `<name>_solve_tip` from the default guess at every `cold_every`-th path configuration "
     "(fast_newton, the load ramp when the cold-start policy asks for it).",
-    "- *vector batch*: `solve_batch` on random Table 2 configurations (alpha in [-pi, pi], the studies' "
-    "exposed-length ranges) under the same loads: weighted Hilbert order, the chained warm step "
+    "- *vector batch*: `solve_batch` under the workspace sweep's load (0.02 N along -y on the innermost "
+    "tube's tip), on `batch_size` configurations from the middle of the Hilbert order of `batch_density` "
+    "random Table 2 configurations (alpha in [-pi, pi], the studies' exposed-length ranges), so neighbours "
+    "are as far apart as in a sweep of `batch_density`: weighted Hilbert order, the chained warm step "
     "(`<name>_batch_chain`), one chunk per thread, misses re-solved cold; wall time of the solves per "
     "configuration (ordering reported apart).",
     "- *0 slots*: the model built with `point_force_slots=0` (the loads are tip forces only); the default "
@@ -102,8 +104,9 @@ def markdown_table(rows: list[dict], settings: BenchSettings, host: dict, loads_
         "",
         f"Table 2 robot, {loads_note}; warm path of {settings.path_steps} steps (alpha_i += 0.01 rad, "
         f"beta_i -= 0.05 mm per step), C harness repeated {settings.repeats}x; cold solves at every "
-        f"{settings.cold_every}th path configuration; vector batch of {settings.batch_size} random "
-        f"configurations on {settings.threads} threads. Tolerance max|residual| <= 1e-9 everywhere.",
+        f"{settings.cold_every}th path configuration; vector batch of {settings.batch_size} configurations "
+        f"at the density of {settings.batch_density} on {settings.threads} threads, 0.02 N tip load. "
+        "Tolerance max|residual| <= 1e-9 everywhere.",
         "",
         "| metric | " + " | ".join(r["model"] for r in rows) + " |",
         "|---|" + "---|" * len(rows),

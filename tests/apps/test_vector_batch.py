@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.apps.batch import solve_batch
+from ctr_casadi.apps.batch import ChainSettings, solve_batch
 from ctr_casadi.apps.ordering import hilbert_order
 from ctr_casadi.description.robot import invalid_actuations
 
@@ -88,6 +88,21 @@ def test_per_configuration_loads(model, chained):
     assert np.abs(solve_batch(chained, Q, W[0], threads=1).tip_position - result.tip_position).max() > 1e-6
 
 
+def test_rows_under_large_loads_are_solved_cold(model, chained):
+    # The Table 3 forces (load number ~50): a neighbour's start may reach another equilibrium,
+    # so these rows are not chained but solved as GeneratedModel.solve solves them.
+    Q = configurations(4, 8, model.robot)
+    loads = cc.presets.table3_loads()
+    assert min(model.load_number(cc.Actuation.from_q(q), loads) for q in Q) > ChainSettings().max_load_number
+    result = solve_batch(chained, Q, loads)
+    assert result.method == "chain" and (result.stage == -1).all() and result.timings["not_chained"] == 4
+    one_by_one = solve_batch(chained, Q, loads, guesses=np.zeros(model.n_unknowns))
+    np.testing.assert_array_equal(result.tip_position, one_by_one.tip_position)
+    np.testing.assert_array_equal(result.converged, one_by_one.converged)
+    forced = solve_batch(chained, Q, loads, chain=ChainSettings(max_load_number=float("inf")))
+    assert (forced.stage >= 0).all()
+
+
 def test_compiled_and_vm_batches_agree(model, chained):
     # From the same guesses both run the same fast_newton iterates: VM map vs compiled solve_tip.
     Q = configurations(6, 4, model.robot)
@@ -149,6 +164,8 @@ def test_bad_batch_arrays(model, chained):
     with pytest.raises(ValueError, match="guesses"):
         solve_batch(chained, Q, guesses=np.zeros((2, model.n_unknowns)))
     with pytest.raises(ValueError, match="order"):
-        solve_batch(chained, Q, order="random")
+        solve_batch(chained, Q, chain=ChainSettings(order="random"))
+    with pytest.raises(ValueError, match="max_load_number"):
+        ChainSettings(max_load_number=-1.0)
     with pytest.raises(ValueError, match="weights"):
         solve_batch(chained, Q, weights=[1, 2, 3])
