@@ -1,7 +1,7 @@
 """Benchmark of the solves, every time next to its ratio to one C residual evaluation.
 
     python -m ctr_casadi.bench [--quick] [--models LABEL ...] [--steps 200] [--repeats 5]
-        [--batch 4000] [--build-dir DIR] [--output FILE] [--write-docs]
+        [--batch 4000] [--batch-density 1000000] [--build-dir DIR] [--output FILE] [--write-docs]
 
 For each model (a column; ``cases.MODEL_CASES``) on the Table 2 robot under the Table 3 tip
 forces it measures, in one run (``measurements``): the baseline (one call of the generated graph
@@ -42,6 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--steps", type=int, default=None, help="warm path steps (default 200, quick 10)")
     parser.add_argument("--repeats", type=int, default=None, help="C harness repetitions of the path (default 5, quick 1)")
     parser.add_argument("--batch", type=int, default=None, help="vector batch configurations (default 4000, quick 300)")
+    parser.add_argument("--batch-density", type=int, default=None,
+                        help="the batch is as dense as a sweep of this many configurations (default 1e6, quick 1e5)")
     parser.add_argument("--build-dir", type=Path, default=None, help="generated libraries and the table (default: "
                         "$CTR_CASADI_BUILD_DIR or ./ctr_casadi_build)")
     parser.add_argument("--output", type=Path, default=None, help="Markdown file (default <build dir>/benchmark.md)")
@@ -51,8 +53,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _settings(args) -> BenchSettings:
     settings = QUICK if args.quick else BenchSettings()
-    changes = {k: v for k, v in (("path_steps", args.steps), ("repeats", args.repeats), ("batch_size", args.batch))
-               if v is not None}
+    given = (("path_steps", args.steps), ("repeats", args.repeats), ("batch_size", args.batch),
+             ("batch_density", args.batch_density))
+    changes = {k: v for k, v in given if v is not None}
     return replace(settings, **changes)
 
 

@@ -34,6 +34,7 @@ import ctypes
 import threading
 import weakref
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +84,7 @@ class Sparsity:
     def is_dense(self) -> bool:
         return self.nnz == self.nrow * self.ncol
 
-    @property
+    @cached_property
     def columns(self) -> np.ndarray:
         """The column of every nonzero."""
         return np.repeat(np.arange(self.ncol), np.diff(self.colind))

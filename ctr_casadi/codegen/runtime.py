@@ -149,10 +149,11 @@ class GeneratedModel:
         out = dict(zip(workspace.function.name_out, workspace.outputs))
         converged = bool(out["converged"][0] > 0.5)
         strategy = "fast-newton+load-continuation" if out["load_continuation"][0] > 0.5 else "fast-newton"
-        states = np.array(workspace.out("states"))
+        # The state matrix's nonzeros, copied now and scattered into the matrix only when read.
+        states, pattern = out["states"].copy(), workspace.function.sparsity_out[workspace.function.index_out("states")]
         extras = {name: np.array(workspace.out(name)) for name in out if name not in _SOLVE_OUTPUTS}
         return LazySolution.deferred(
-            lambda: states, self.model.state_layout, model=self.model.name,
+            lambda: pattern.dense(states), self.model.state_layout, model=self.model.name,
             tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),
             converged=converged, residual_norm=float(out["residual_norm"][0]), iterations=-1,
             unknowns=out["z"].copy(), strategy=strategy if converged else "failed", solve_time_s=elapsed,
