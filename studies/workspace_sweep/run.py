@@ -38,6 +38,8 @@ def _arguments(parser) -> None:
     parser.add_argument("--pieces", type=int, default=3, help="PCS pieces per section of the workspace model")
     parser.add_argument("--tip-load", type=float, default=0.0,
                         help="force [N] along -y on the innermost tube's tip (default 0: unloaded)")
+    parser.add_argument("--check", type=int, default=None,
+                        help="rows re-solved one by one (cold, generated) to check the batch (default 200, quick 20)")
     parser.add_argument("--starts", type=int, default=None, help="starts of the design sweep (default 4, quick 2)")
     dask = parser.add_mutually_exclusive_group()
     dask.add_argument("--dask-local", type=int, metavar="WORKERS", default=None, help="also run the sweep on a Dask LocalCluster")
@@ -56,7 +58,8 @@ def workspace_loads(tip_load: float) -> cc.Loads:
 
 
 def solve_workspace(Q: np.ndarray, pieces: int, threads: int, use_codegen: bool, tip_load: float):
-    """Tips of every row of Q (N, 6) through the vector batch; returns (BatchResult, info)."""
+    """Tips of every row of Q (N, 6) through the vector batch; returns (the generated library or
+    the model, BatchResult, info)."""
     from ctr_casadi import codegen
     from ctr_casadi.apps.batch import solve_batch
 
@@ -71,7 +74,22 @@ def solve_workspace(Q: np.ndarray, pieces: int, threads: int, use_codegen: bool,
         solver = model
         info["solver"] = "CasADi VM (fast_newton from the default guess)"
     result = solve_batch(solver, Q, workspace_loads(tip_load), threads=threads)
-    return result, info
+    return solver, result, info
+
+
+def check_one_by_one(solver, Q: np.ndarray, result, rows: int, seed: int, tip_load: float) -> dict:
+    """``rows`` random rows solved again one by one, cold (the generated solve from the zero
+    guess, as ``GeneratedModel.solve``): converged counts and the largest tip difference."""
+    from ctr_casadi.apps.batch import solve_batch
+
+    picked = np.sort(np.random.default_rng(seed).choice(len(Q), size=min(rows, len(Q)), replace=False))
+    single = solve_batch(solver, Q[picked], workspace_loads(tip_load), guesses=np.zeros(solver.model.n_unknowns))
+    both = single.converged & result.converged[picked]
+    gap = np.linalg.norm(single.tip_position[both] - result.tip_position[picked][both], axis=1)
+    return {"check_rows": len(picked), "check_converged_one_by_one": int(single.converged.sum()),
+            "check_converged_batch": int(result.converged[picked].sum()),
+            "check_max_tip_difference_m": float(gap.max()) if gap.size else float("nan"),
+            "check_tips_over_1e-9_m": int((gap > 1e-9).sum())}
 
 
 def workspace_summary(result, info: dict, sampling_time: float, tip_load: float) -> dict:
@@ -81,6 +99,7 @@ def workspace_summary(result, info: dict, sampling_time: float, tip_load: float)
     ordering = result.timings.get("ordering_s", 0.0)
     total = sampling_time + ordering + result.solve_time_s
     stages = np.bincount(result.stage + 1, minlength=5)  # -1 (not chained), 0, 1, 2, 3 (re-solved cold)
+    stages = np.roll(stages, -1)  # 0, 1, 2, 3, -1
     radial = np.hypot(good[:, 0], good[:, 1])
     row = {
         "configurations": count, "converged": int(result.converged.sum()),
@@ -88,7 +107,7 @@ def workspace_summary(result, info: dict, sampling_time: float, tip_load: float)
         "pieces_per_section": info["pieces_per_section"], "threads": info["threads"],
         "sampling_time_s": sampling_time, "ordering_time_s": ordering, "solve_time_s": result.solve_time_s,
         "configurations_per_s": count / total, "solve_configurations_per_s": count / result.solve_time_s,
-        "stages_0_1_2_cold": "/".join(str(int(n)) for n in stages[1:]),
+        "stages_0/1/2/cold/unchained": "/".join(str(int(n)) for n in stages),
         "x_range_mm": f"{1e3 * good[:, 0].min():.1f} .. {1e3 * good[:, 0].max():.1f}",
         "y_range_mm": f"{1e3 * good[:, 1].min():.1f} .. {1e3 * good[:, 1].max():.1f}",
         "z_range_mm": f"{1e3 * good[:, 2].min():.1f} .. {1e3 * good[:, 2].max():.1f}",
@@ -97,8 +116,11 @@ def workspace_summary(result, info: dict, sampling_time: float, tip_load: float)
     if result.method == "chain":
         chained = result.stage >= 0
         row["mean_chord_steps"] = float(result.chord_steps[chained & (result.stage < 2)].mean())
+        # Thread CPU time of the chain: what it cost whatever else held the cores.
+        row["chain_cpu_us_per_configuration"] = 1e6 * sum(result.timings["chain_cpu_s"]) / count
     if "codegen_time_s" in info:
         row["codegen_time_s"] = info["codegen_time_s"]
+    row.update(info.get("check", {}))
     return row
 
 
@@ -206,11 +228,14 @@ def main(argv=None) -> dict:
     start = time.perf_counter()
     Q = random_table2_actuations(samples, args.seed)
     sampling_time = time.perf_counter() - start
-    result, info = solve_workspace(Q, args.pieces, args.threads, not args.no_codegen, args.tip_load)
+    solver, result, info = solve_workspace(Q, args.pieces, args.threads, not args.no_codegen, args.tip_load)
+    check = args.check if args.check is not None else (20 if args.quick else 200)
+    if result.method != "map" and check:
+        info["check"] = check_one_by_one(solver, Q, result, check, args.seed, args.tip_load)
     good = result.tip_position[result.converged]
     np.save(args.output / "workspace_tips.npy", good)
     plot_workspace(good, args.output / "workspace.png")
-    model = workspace_model(args.pieces)
+    model = solver if isinstance(solver, PCSModel) else solver.model
     example = model.solve(cc.Actuation.from_q(Q[0]), workspace_loads(args.tip_load))
     log_rerun(good, args.output / "workspace.rrd", example)
     workspace_row = workspace_summary(result, info, sampling_time, args.tip_load)
