@@ -167,3 +167,19 @@ def test_one_generated_model_serves_four_threads(model, generated):
         threaded = list(pool.map(lambda actuations: run_sequence(generated, model, actuations), work))
     for a, b in zip(sequential, threaded):
         np.testing.assert_array_equal(a, b)
+
+
+def test_specialized_library_through_ctypes(model, generated, tmp_path_factory):
+    # p embedded: no p input anywhere; the same steps and batch rows as the library with p.
+    specialized = cc.codegen.generate(model, out_dir=tmp_path_factory.getbasetemp() / "ctr_casadi_build",
+                                      specialize=True)
+    assert "p" not in specialized.compiled("warm_step").name_in
+    start = model.solve(path(1)[0], LOADS)
+    a, b = generated.stepper(LOADS, guess=start.unknowns), specialized.stepper(LOADS, guess=start.unknowns)
+    for actuation in path(4)[1:]:
+        q = model.encode(actuation, LOADS)[0]
+        np.testing.assert_allclose(b.step(q).tip_position, a.step(q).tip_position, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.solution().backbone, a.solution().backbone, rtol=0, atol=1e-12)
+    Q = np.array([actuation.q for actuation in path(3)])
+    rows = [cc.solve_batch(library, Q, LOADS, guesses=start.unknowns) for library in (generated, specialized)]
+    np.testing.assert_allclose(rows[1].tip_position, rows[0].tip_position, rtol=0, atol=1e-12)
