@@ -91,6 +91,14 @@ def actuation_array(actuations, model: ShapeModel) -> np.ndarray:
     return np.ascontiguousarray(validate_actuations(actuations, model.robot))
 
 
+def _encoded(layout, loads, label: str) -> np.ndarray:
+    """The load vector of one ``Loads`` (or None), its errors named by ``label``."""
+    try:
+        return layout.encode(loads or Loads())
+    except ValueError as error:
+        raise ValueError(f"{label}: {error}") from None
+
+
 def load_array(loads, model: ShapeModel, Q: np.ndarray) -> np.ndarray:
     """The load vectors of a batch: (n_w,) for one load, (K, n_w) for one per configuration;
     from None, a ``Loads``, a sequence of ``Loads``/None, or an array. Checked: finite, and every
@@ -98,14 +106,14 @@ def load_array(loads, model: ShapeModel, Q: np.ndarray) -> np.ndarray:
     layout, K = model.load_layout, len(Q)
     try:
         if loads is None or isinstance(loads, Loads):
-            W = layout.encode(loads or Loads())
+            W = _encoded(layout, loads, "loads")
         elif isinstance(loads, np.ndarray):
             W = np.asarray(loads, dtype=float)
         else:
             items = list(loads)
             if len(items) != K:
                 raise ValueError(f"loads must be one Loads, a load vector, or one per actuation ({K}), got {len(items)}")
-            W = np.array([layout.encode(item or Loads()) for item in items])
+            W = np.array([_encoded(layout, item, f"loads[{k}]") for k, item in enumerate(items)])
     except (TypeError, AttributeError):
         raise ValueError("loads must be None, a Loads, a sequence of Loads or a load-vector array") from None
     if W.shape not in ((layout.size,), (K, layout.size)):

@@ -161,6 +161,9 @@ def test_bad_batch_arrays(model, chained):
         solve_batch(chained, Q, bad(W, 2, 0, np.inf))
     with pytest.raises(ValueError, match=r"loads\[1\]: point-force slot 0 is at s = 0.5 m"):
         solve_batch(chained, Q, bad(W, 1, model.load_layout.slot_position(0), 0.5))
+    many = cc.Loads(point_forces=[(0.01, (0.0, 0.0, 0.0))] * (model.point_force_slots + 1))
+    with pytest.raises(ValueError, match=r"loads\[3\]: point_forces has 3 entries"):
+        solve_batch(chained, Q, [None, None, None, many, None])
     with pytest.raises(ValueError, match="guesses"):
         solve_batch(chained, Q, guesses=np.zeros((2, model.n_unknowns)))
     with pytest.raises(ValueError, match="order"):
