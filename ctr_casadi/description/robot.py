@@ -259,3 +259,40 @@ class Actuation:
     def tip_arc_lengths(self, robot: Robot) -> np.ndarray:
         """Arc length l_i = L_i - beta_i of each tube's tip [m]."""
         return np.array([t.length - b for t, b in zip(robot.tubes, self.beta)])
+
+
+def invalid_actuations(Q: np.ndarray, robot: Robot) -> np.ndarray:
+    """Row mask of a (K, 2n) float array [alpha | beta]: True where a row breaks a rule of
+    ``Actuation.validate_for`` (non-finite values, beta < 0, beta increasing from the innermost
+    tube out, tips l_i = L_i - beta_i increasing outward, the outermost tip not beyond the base)."""
+    n = robot.n_tubes
+    beta = Q[:, n:]
+    tips = np.array([tube.length for tube in robot.tubes]) - beta
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(Q).all(axis=1) | (beta < 0).any(axis=1) | (tips[:, -1] <= 0)
+        bad |= (beta[:, :-1] < beta[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
+        bad |= (tips[:, :-1] < tips[:, 1:] - LENGTH_TOLERANCE).any(axis=1)
+    return bad
+
+
+def validate_actuations(actuations, robot: Robot, what: str = "actuations") -> np.ndarray:
+    """Check every row of a (K, 2n) array [alpha | beta] by the rules of
+    ``Actuation.validate_for``, vectorized (``invalid_actuations``). Raises ``ValueError`` naming
+    the first offending row, ``<what>[k]``, with the rule it breaks (``validate_for``'s own
+    message); returns the array as float64."""
+    n = robot.n_tubes
+    try:
+        Q = np.asarray(actuations, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a (K, {2 * n}) array [alpha | beta] of numbers") from None
+    if Q.ndim != 2 or Q.shape[1] != 2 * n:
+        raise ValueError(f"{what} must be a (K, {2 * n}) array [alpha | beta], got shape {Q.shape}")
+    rows = np.flatnonzero(invalid_actuations(Q, robot))
+    if rows.size:
+        k = int(rows[0])
+        try:
+            Actuation.from_q(Q[k]).validate_for(robot)
+        except ValueError as error:
+            raise ValueError(f"{what}[{k}]: {error} ({rows.size} of {len(Q)} rows break the actuation rules)") from None
+        raise RuntimeError(f"{what}[{k}]: the vectorized actuation rules disagree with Actuation.validate_for")
+    return Q

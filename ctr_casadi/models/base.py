@@ -268,13 +268,14 @@ class ShapeModel:
             info["residual_norm"] = residual_norm(out["residual"])
         return self.solution_from_outputs(out, z, **info)
 
-    def backbone_arrays(self, states: np.ndarray) -> dict:
-        """The Solution's per-point arrays from a numeric state matrix: the nodes without
-        zero-length repeats, ``samples_per_piece`` points on each arc between them
-        (``models.sampling``), and ``nodes``, the indices of the nodes among those points."""
+    def state_fields(self, states) -> dict:
+        """The Solution's per-point arrays (``solution.STATE_FIELDS``) from a numeric state
+        matrix: the nodes without zero-length repeats as ``corners``, and ``samples_per_piece``
+        points on each arc between them (``models.sampling``) for the others."""
+        states = np.asarray(states, dtype=float)
         unpacked = self.state_layout.unpack(states)
         n_points = states.shape[1]
-        return sample_between_nodes(
+        arrays = sample_between_nodes(
             np.asarray(unpacked["arc_length"]).ravel(),
             np.asarray(unpacked["position"]).T,
             np.asarray(unpacked["frame"]).T.reshape(n_points, 3, 3).transpose(0, 2, 1),
@@ -282,12 +283,14 @@ class ShapeModel:
             np.asarray(unpacked["torsion"]).T,
             self.samples_per_piece,
         )
+        return {"backbone": arrays["position"], "arc_length": arrays["arc_length"], "frames": arrays["frames"],
+                "twist_angle": arrays["twist_angle"], "torsion": arrays["torsion"],
+                "corners": arrays["position"][arrays["nodes"]]}
 
     def solution_from_outputs(self, outputs: dict, z, skip=(), **info) -> Solution:
         """Package named graph outputs (``tip_position``, ``tip_rotation``, ``states`` and any
         extras, from the graph itself or from generated code of it) as a ``Solution``; outputs
         named in ``skip`` are not kept as extras."""
-        arrays = self.backbone_arrays(np.asarray(outputs["states"]))
         extras = {
             key: np.asarray(value)
             for key, value in outputs.items()
@@ -297,12 +300,7 @@ class ShapeModel:
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),
             tip_rotation=np.asarray(outputs["tip_rotation"]),
-            backbone=arrays["position"],
-            arc_length=arrays["arc_length"],
-            frames=arrays["frames"],
-            twist_angle=arrays["twist_angle"],
-            torsion=arrays["torsion"],
-            corners=arrays["position"][arrays["nodes"]],
+            **self.state_fields(outputs["states"]),
             unknowns=np.asarray(z, dtype=float).ravel(),
             extras=extras,
             **info,
