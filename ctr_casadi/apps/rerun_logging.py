@@ -28,6 +28,7 @@ timeline in which one second stands for one metre of path (nanosecond = nanometr
 from __future__ import annotations
 
 import math
+import os
 import sys
 import uuid
 from dataclasses import dataclass
@@ -92,17 +93,45 @@ class RerunSink:
         return RerunSink("serve", grpc_port=grpc_port, web_viewer=web_viewer)
 
     def attach(self, recording: rr.RecordingStream, blueprint=None) -> str | None:
-        """Connect ``recording`` to this sink; returns the server URI of a "serve" sink."""
+        """Connect ``recording`` to this sink; returns the server URI of a "serve" sink.
+
+        A viewer that cannot start raises ``ViewerUnavailable`` (one line) at once: without a
+        display a spawned viewer dies, and a stream waiting for it would block forever."""
         if self.kind == "save":
             recording.save(self.path, default_blueprint=blueprint)
             return None
         if self.kind == "spawn":
+            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+                raise ViewerUnavailable("cannot spawn a Rerun viewer: no display ($DISPLAY and $WAYLAND_DISPLAY are "
+                                        "unset); save a recording (--rerun out.rrd) or serve it (--rerun-serve)")
             recording.spawn(default_blueprint=blueprint)
+            _check_connection(recording, "the spawned Rerun viewer")
             return None
-        uri = recording.serve_grpc(grpc_port=self.grpc_port, default_blueprint=blueprint)
-        if self.web_viewer:
-            rr.serve_web_viewer(connect_to=uri, open_browser=False)
+        try:
+            uri = recording.serve_grpc(grpc_port=self.grpc_port, default_blueprint=blueprint)
+            # a port in use only shows in the server thread: it shuts down, and a flush says so
+            recording.flush(timeout_sec=VIEWER_TIMEOUT_S)
+            if self.web_viewer:
+                rr.serve_web_viewer(connect_to=uri, open_browser=False)
+        except (RuntimeError, OSError) as error:
+            raise ViewerUnavailable(f"cannot serve the recording (gRPC port {self.grpc_port or 'default'}): "
+                                    f"{str(error).splitlines()[0]}") from None
         return uri
+
+
+class ViewerUnavailable(RuntimeError):
+    """A Rerun viewer or server that cannot be reached (one-line message)."""
+
+
+#: How long a live sink may take to accept data before ``ViewerUnavailable`` [s].
+VIEWER_TIMEOUT_S = 5.0
+
+
+def _check_connection(recording: rr.RecordingStream, what: str) -> None:
+    try:
+        recording.flush(timeout_sec=VIEWER_TIMEOUT_S)
+    except RuntimeError as error:
+        raise ViewerUnavailable(f"{what} is not reachable: {str(error).splitlines()[0]}") from None
 
 
 def default_blueprint(robot: Robot) -> rrb.Blueprint:
@@ -374,9 +403,10 @@ class RerunLogger:
         self._send_pending()
 
     def flush(self) -> None:
-        """Send the buffered steps and flush the stream."""
+        """Send the buffered steps and flush the stream (``ViewerUnavailable`` if a live viewer
+        stopped answering)."""
         self._send_pending()
-        self.recording.flush()
+        _check_connection(self.recording, "the Rerun sink")
 
     def close(self) -> None:
         """Flush and disconnect (finishes an .rrd file)."""

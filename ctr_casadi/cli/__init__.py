@@ -18,6 +18,7 @@ import sys
 
 from .arguments import (ROBOTS, Parser, add_load_arguments, add_model_arguments, add_rerun_arguments,
                         finite_float)
+from ..apps.rerun_logging import ViewerUnavailable
 from .commands import run_demo, run_path, run_solve
 
 
@@ -66,6 +67,9 @@ def main(argv=None) -> int:
         print(f"ctr-casadi: error: {error}", file=sys.stderr)
         return 2
     except OSError as error:  # e.g. the disk filled up while writing an output
+        print(f"ctr-casadi: error: {error}", file=sys.stderr)
+        return 2
+    except ViewerUnavailable as error:  # a Rerun viewer that cannot start or stopped answering
         print(f"ctr-casadi: error: {error}", file=sys.stderr)
         return 2
 

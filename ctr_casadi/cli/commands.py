@@ -95,10 +95,11 @@ def run_path(args) -> int:
     check_output_path("--plot", args.plot, PLOT_SUFFIXES)
     check_output_path("--csv", args.csv, (".csv",))
     check_output_path("--rerun", getattr(args, "rerun", None), (".rrd",))
-    model = make_model(args, robot)
     # A file gets the whole path as one block of columns; a live viewer sees it grow in blocks.
+    # (Attached before the model is built: a viewer that cannot start fails in seconds.)
     block = len(actuations) if sink is not None and sink.kind == "save" else 25
     logger = RerunLogger(robot, sink, block_size=block) if sink is not None else None
+    model = make_model(args, robot)
     show_progress = not args.no_progress and len(actuations) > PROGRESS_MIN_STEPS
     bar = tqdm(total=len(actuations), desc=args.preset, unit="step", file=sys.stderr, disable=not show_progress)
 

@@ -126,3 +126,28 @@ def test_misspelled_and_abbreviated_options_are_named_first(capsys, argv, messag
 def test_negative_numbers_are_values_not_options(capsys):
     assert main(SOLVE + ["--model", "pcc", "--tip-force", "0", "-0.1", "0", "-1e-3", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["converged"] is True
+
+
+def test_a_viewer_that_cannot_start_fails_fast_with_one_line(capsys, monkeypatch):
+    import time
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    start = time.perf_counter()
+    assert main(["path", "--preset", "table6-1", "--stride", "40", "--model", "pcc", "--rerun-spawn"]) == 2
+    assert time.perf_counter() - start < 10
+    err = capsys.readouterr().err
+    assert "cannot spawn a Rerun viewer: no display" in err and err.count("\n") == 1
+
+
+def test_a_server_that_cannot_bind_its_port_fails_fast(capsys):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen(1)
+        port = busy.getsockname()[1]
+        argv = ["path", "--preset", "table6-1", "--stride", "40", "--model", "pcc", "--rerun-serve",
+                "--rerun-grpc-port", str(port)]
+        assert main(argv) == 2
+    assert "cannot serve the recording" in capsys.readouterr().err
