@@ -18,7 +18,7 @@ import sys
 
 from .arguments import (ROBOTS, Parser, add_load_arguments, add_model_arguments, add_rerun_arguments,
                         finite_float)
-from ..apps.rerun_logging import ViewerUnavailable
+from ..apps.rerun_sinks import ViewerUnavailable
 from .commands import run_demo, run_path, run_solve
 
 

@@ -11,7 +11,7 @@ import math
 import os
 import sys
 
-from ..apps.rerun_logging import RerunSink
+from ..apps.rerun_sinks import RerunSink
 from ..description import presets
 from ..description.loads import DEFAULT_GRAVITY, Loads
 from ..models.cosserat import CosseratModel

@@ -11,7 +11,8 @@ from tqdm import tqdm
 
 from ..apps.figures import plot_backbone_views, plot_path_overview, save_figure
 from ..apps.paths import PathSettings, PathStep, follow_path
-from ..apps.rerun_logging import RerunLogger, wait_for_viewer
+from ..apps.rerun_logging import RerunLogger
+from ..apps.rerun_sinks import wait_for_viewer
 from ..description import presets
 from ..description.robot import Actuation
 from ..models.pcc import PCCModel
