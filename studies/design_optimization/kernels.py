@@ -95,7 +95,7 @@ class TargetKernels:
         offset = 0
         if variant.corridor:
             count = len(corridor_geometry.PARAMETER_NAMES)
-            backbone = out["states"][1:4, 1:]
+            backbone = out["states"][model.state_layout.position, 1:]  # every node but the base
             rows.append(corridor_geometry.smooth_constraint(backbone, c[offset : offset + count]).T)
             offset += count
         if variant.stability:

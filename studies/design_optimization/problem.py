@@ -66,7 +66,6 @@ import numpy as np
 
 import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
-from ctr_casadi.description.robot import TUBE_PARAMETERS
 
 from . import build_cache
 from .corridor import Corridor
@@ -77,8 +76,6 @@ try:  # progress bars (tqdm becomes a dependency; without it the study runs sile
 except ImportError:  # pragma: no cover - exercised only where tqdm is missing
     tqdm = None
 
-_WIDTH = len(TUBE_PARAMETERS)
-_LS, _LC, _KAPPA = (TUBE_PARAMETERS.index(k) for k in ("straight_length", "curved_length", "precurvature"))
 
 TARGET_SETS = ("ring", "random", "corridor")
 HESSIANS = ("exact", "limited-memory")
@@ -310,16 +307,18 @@ class DesignProblem:
         p0 = self.base_robot.design_vector()
         self.p_fixed = p0.copy()
         self.selection = np.zeros((p0.size, 2 * n))
+        layout = self.model.design_layout
         for i in range(n):
-            self.p_fixed[_WIDTH * i + _KAPPA] = 0.0
-            self.p_fixed[_WIDTH * i + _LC] = 0.0
-            self.p_fixed[_WIDTH * i + _LS] = self.total_lengths[i]
-            self.selection[_WIDTH * i + _KAPPA, i] = 1.0
-            self.selection[_WIDTH * i + _LC, n + i] = 1e-3
-            self.selection[_WIDTH * i + _LS, n + i] = -1e-3
+            kappa, lc, ls = (layout.index(i, k) for k in ("precurvature", "curved_length", "straight_length"))
+            self.p_fixed[kappa] = 0.0
+            self.p_fixed[lc] = 0.0
+            self.p_fixed[ls] = self.total_lengths[i]
+            self.selection[kappa, i] = 1.0
+            self.selection[lc, n + i] = 1e-3
+            self.selection[ls, n + i] = -1e-3
         self.table2_design = self.design_of(self.base_robot)
         self.loads = settings.loads()
-        self.w = np.asarray(self.loads.encode(n, 0), dtype=float).ravel()
+        self.w = np.asarray(self.model.load_layout.encode(self.loads), dtype=float).ravel()
         self._kernels: dict = {}
         self.builds: dict = {}
 
@@ -505,7 +504,7 @@ class DesignProblem:
             error = float(np.linalg.norm(solution.tip_position - target))
             inside = True
             if self.settings.corridor is not None:
-                inside = bool(np.all(self.settings.corridor.inside(solution.backbone[1:])))
+                inside = bool(np.all(self.settings.corridor.inside(solution.corners[1:])))
             rows.append({"solution": solution, "error_m": error, "converged": bool(solution.converged),
                          "inside_corridor": inside})
         return rows

@@ -105,9 +105,11 @@ def verify(problem: DesignProblem, result: dict, cosserat: cc.CosseratModel | No
             "_pcs": pcs,
         }
         if settings.corridor is not None:
-            nodes = pcs.backbone[1:]
+            nodes = pcs.corners[1:]  # the model's nodes: where the NLP constrains the backbone
             row["corridor_inside_all_nodes"] = bool(np.all(settings.corridor.inside(nodes)))
             row["corridor_min_clearance_mm"] = 1e3 * float(np.min(settings.corridor.wall_distance(nodes)))
+            # the exact arcs between the nodes are not constrained: their clearance, reported
+            row["corridor_min_clearance_between_nodes_mm"] = 1e3 * float(np.min(settings.corridor.wall_distance(pcs.backbone[1:])))
         if cosserat is not None:
             exact = cosserat.solve(actuation, problem.loads, guess=pcs.unknowns[: cosserat.n_unknowns], robot=robot)
             gap = float(np.linalg.norm(exact.tip_position - pcs.tip_position))
