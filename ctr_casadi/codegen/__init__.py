@@ -16,8 +16,13 @@ controller header (``header``, from ``templates/``) are compiled with the system
 ``lib<name>.so`` in a build folder keyed by a hash (``build``, safe for concurrent processes);
 ``GeneratedModel`` calls the library from Python (``runtime``).
 
+``compile_functions(name, {role: Function})`` (``functions``) compiles any other named Functions
+(an NLP's kernels, say) into one library through the same build cache and loads them back as
+``casadi.external``; CasADi's VM where there is no compiler.
+
 The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``solve``,
-``warm_step``, ``roles`` (which Functions go into a library), ``header``, ``build``, ``runtime``.
+``warm_step``, ``roles`` (which Functions go into a library), ``header``, ``build``, ``runtime``,
+``functions``.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from dataclasses import fields, replace
 
 from ..models.base import ShapeModel
 from .build import build_hash, build_library
+from .functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 from .header import controller_header
 from .roles import generated_function_roles, generated_functions, named_for_c
 from .runtime import GeneratedModel
@@ -71,5 +77,6 @@ def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings:
     return GeneratedModel.from_build(model, build, settings, function_names)
 
 
-__all__ = ["CodegenSettings", "GeneratedModel", "WARM_STEP_OUTPUTS", "build_hash", "default_build_dir", "generate",
-           "generated_function_roles", "generated_functions", "rootfinder", "solve_functions", "warm_step_function"]
+__all__ = ["CodegenSettings", "CompiledFunctions", "FunctionBuildSettings", "GeneratedModel", "WARM_STEP_OUTPUTS",
+           "build_hash", "compile_functions", "default_build_dir", "generate", "generated_function_roles",
+           "generated_functions", "rootfinder", "solve_functions", "warm_step_function"]

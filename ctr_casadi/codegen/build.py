@@ -87,16 +87,18 @@ def read_build(directory: Path, name: str) -> Build | None:
     return Build(found.directory, name, rebuilt=False, info=json.loads(info.read_text()))
 
 
-def write_sources(directory: Path, name: str, functions: list[ca.Function], controller_header: str) -> float:
-    """Generate ``<name>.c``, ``<name>.h`` and ``<name>_controller.h`` into ``directory``; returns
-    the CasADi generation time [s]."""
+def write_sources(directory: Path, name: str, functions: list[ca.Function], controller_header: str | None) -> float:
+    """Generate ``<name>.c``, ``<name>.h`` and (unless ``controller_header`` is None: a library no
+    controller calls) ``<name>_controller.h`` into ``directory``; returns the CasADi generation
+    time [s]."""
     start = time.perf_counter()
     cg = ca.CodeGenerator(name, {"with_header": True})
     for f in functions:
         cg.add(f)
     cg.generate(str(directory) + os.sep)
     generation_time = time.perf_counter() - start
-    (directory / f"{name}_controller.h").write_text(controller_header)
+    if controller_header is not None:
+        (directory / f"{name}_controller.h").write_text(controller_header)
     return generation_time
 
 
@@ -160,10 +162,11 @@ def publish(staging: Path, final: Path, name: str, info: dict) -> Build:
     return theirs
 
 
-def build_library(out_dir: Path, name: str, digest: str, functions: list[ca.Function], controller_header: str,
+def build_library(out_dir: Path, name: str, digest: str, functions: list[ca.Function], controller_header: str | None,
                   compiler: str, cflags: tuple[str, ...], info: dict) -> Build:
     """The published build ``out_dir/<name>_<digest>``: found, or generated, compiled and
-    published (module docstring). ``info`` goes into ``build.json`` with the timings and sizes."""
+    published (module docstring). ``info`` goes into ``build.json`` with the timings and sizes;
+    ``controller_header`` None: no ``<name>_controller.h``."""
     final = Path(out_dir) / f"{name}_{digest}"
     found = read_build(final, name)
     if found is not None:

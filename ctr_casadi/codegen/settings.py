@@ -1,6 +1,7 @@
 """How a library is generated and built: ``CodegenSettings`` (iteration, fallbacks, which
-Functions, compiler), the environment variables that override the compiler and its flags, and
-the default build folder.
+Functions, compiler), the environment variables that override the compiler and its flags
+(``resolve_cflags``, ``find_compiler``: shared with ``functions.FunctionBuildSettings``), and the
+default build folder.
 
 Every field carries its rule (``ctr_casadi.description.validation.setting``), so a bad value
 fails here, naming the field, before any graph is built or any compiler runs. The settings are
@@ -77,22 +78,36 @@ class CodegenSettings:
 
     def resolved_cflags(self) -> tuple[str, ...]:
         """``cflags``, else ``$CTR_CASADI_CFLAGS`` (shell-split), else ``DEFAULT_CFLAGS``."""
-        if self.cflags is not None:
-            return self.cflags
-        env = os.environ.get(CFLAGS_ENV)
-        return tuple(shlex.split(env)) if env else DEFAULT_CFLAGS
+        return resolve_cflags(self.cflags, DEFAULT_CFLAGS)
 
     def resolved_compiler(self) -> str:
         """``compiler``, else ``$CTR_CASADI_CC``, else the first of gcc and cc on the PATH."""
-        if self.compiler:
-            return self.compiler
-        env = os.environ.get(CC_ENV)
-        if env:
-            return env
-        for candidate in ("gcc", "cc"):
-            if shutil.which(candidate):
-                return candidate
-        raise RuntimeError(f"no C compiler found (tried gcc, cc); set ${CC_ENV}")
+        compiler = find_compiler(self.compiler)
+        if compiler is None:
+            raise RuntimeError(f"no C compiler found (tried gcc, cc); set ${CC_ENV}")
+        return compiler
+
+
+def resolve_cflags(cflags: tuple[str, ...] | None, default: tuple[str, ...]) -> tuple[str, ...]:
+    """``cflags`` if given, else ``$CTR_CASADI_CFLAGS`` (shell-split) if set, else ``default``."""
+    if cflags is not None:
+        return tuple(cflags)
+    env = os.environ.get(CFLAGS_ENV)
+    return tuple(shlex.split(env)) if env else tuple(default)
+
+
+def find_compiler(preferred: str | None = None) -> str | None:
+    """``preferred`` if given, else ``$CTR_CASADI_CC`` if set (both taken as they are: a wrong name
+    fails when it compiles), else the first of gcc and cc on the PATH; None if there is none."""
+    if preferred:
+        return preferred
+    env = os.environ.get(CC_ENV)
+    if env:
+        return env
+    for candidate in ("gcc", "cc"):
+        if shutil.which(candidate):
+            return candidate
+    return None
 
 
 def default_build_dir() -> Path:

@@ -67,7 +67,7 @@ import numpy as np
 import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
 
-from . import build_cache
+from ctr_casadi.codegen.functions import FunctionBuildSettings, compile_functions
 from .corridor import Corridor
 from .kernels import ALPHA_PAIRS, KERNEL_ROLES, OBJECTIVE_SCALE, TargetKernels, Variant
 
@@ -202,7 +202,7 @@ class DesignSettings:
     """Random Table 2 actuations solved to pick each target's starting actuation (the closest tip)."""
     seed: int = 0
     """Seed of those samples."""
-    build: build_cache.BuildSettings = field(default_factory=build_cache.BuildSettings)
+    build: FunctionBuildSettings = field(default_factory=FunctionBuildSettings)
     """How the kernels are compiled (C once, cached by hash; or CasADi's virtual machine)."""
     derivative_directions: int = 1
     """Directions per generated derivative of the graph (``max_num_dir``): 1 gives the smallest C
@@ -258,8 +258,8 @@ class DesignSettings:
         _check_int("settle_iterations", self.settle_iterations, 1, 100)
         _check_int("initial_samples", self.initial_samples, 1)
         _check_int("seed", self.seed, 0)
-        if not isinstance(self.build, build_cache.BuildSettings):
-            raise ValueError(f"build must be a BuildSettings, got {type(self.build).__name__}")
+        if not isinstance(self.build, FunctionBuildSettings):
+            raise ValueError(f"build must be a FunctionBuildSettings, got {type(self.build).__name__}")
         _check_int("derivative_directions", self.derivative_directions, 1, 64)
         _check_int("threads", self.threads, 1, 64)
         _check_int("print_level", self.print_level, 0, 12)
@@ -383,9 +383,9 @@ class DesignProblem:
             description = TargetKernels(self, variant, s.derivative_directions)
             roles = [r for r in KERNEL_ROLES if r != "H" or s.hessian == "exact"]
             name = f"ctr_design_{variant.tag}_n{s.pieces_per_section}"
-            build = build_cache.compiled(name, {f"{name}_{r}": description.functions[r] for r in roles}, s.build)
+            build = compile_functions(name, {r: description.functions[r] for r in roles}, s.build)
             self.builds[variant.tag] = build
-            self._kernels[variant] = (description, {r: build.functions[f"{name}_{r}"] for r in roles})
+            self._kernels[variant] = (description, {r: build.functions[r] for r in roles})
         return self._kernels[variant]
 
     def kernel_parameters(self, variant: Variant, u=None, v=None) -> np.ndarray:
@@ -403,21 +403,15 @@ class DesignProblem:
         the starting-point samples, or None when the kernels run in the VM (no compiler)."""
         if not hasattr(self, "_sample_solver"):
             self._sample_solver = None
-            if self.settings.build.backend != "vm" and self.settings.build.find_compiler() is not None:
-                import fcntl
-
+            build = self.settings.build
+            if build.backend != "vm" and build.resolved_compiler() is not None:
                 from ctr_casadi import codegen
 
-                directory = self.settings.build.directory()
-                directory.mkdir(parents=True, exist_ok=True)
-                # codegen.generate has no lock of its own: parallel sweep workers would compile the
-                # same library into the same folder at once.
-                with open(directory / "ctr_design_sampler.lock", "w") as lock:
-                    fcntl.flock(lock, fcntl.LOCK_EX)
-                    self._sample_solver = codegen.generate(
-                        self.model, with_jacobians=False, with_warm_step=False,
-                        compiler=self.settings.build.find_compiler(), cflags=self.settings.build.flags(),
-                        out_dir=directory)
+                # No lock: generate stages each build in a folder of its own and publishes it by
+                # one atomic rename, so parallel sweep workers end with one build.
+                self._sample_solver = codegen.generate(
+                    self.model, with_jacobians=False, with_warm_step=False, compiler=build.resolved_compiler(),
+                    cflags=build.resolved_cflags(), out_dir=build.directory())
         return self._sample_solver
 
     def sample_actuations(self) -> np.ndarray:

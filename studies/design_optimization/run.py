@@ -27,6 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 import ctr_casadi as cc
+from ctr_casadi.codegen.functions import FunctionBuildSettings
 from studies.common import environment_note, parse_arguments, write_table
 
 from .corridor import Corridor
@@ -70,11 +71,9 @@ def _arguments(parser) -> None:
 
 def settings_for(args) -> tuple[DesignSettings, int]:
     """(settings of the free-design NLP, IPOPT iteration limit of the fixed-design NLP)."""
-    from .build_cache import BuildSettings
-
     base = DesignSettings(pieces_per_section=2, target_count=4, max_iter=80, initial_samples=60) if args.quick \
         else DesignSettings(pieces_per_section=7, target_count=8, max_iter=400, initial_samples=200)
-    changes = {"seed": args.seed, "threads": args.threads, "build": BuildSettings(backend=args.backend),
+    changes = {"seed": args.seed, "threads": args.threads, "build": FunctionBuildSettings(backend=args.backend),
                "target_set": args.target_set, "progress": not args.no_progress, "stop_rule": not args.no_stop_rule}
     for name, value in (("target_count", args.targets), ("pieces_per_section", args.pieces), ("hessian", args.hessian),
                         ("mu_strategy", args.mu_strategy), ("max_iter", args.max_iter)):

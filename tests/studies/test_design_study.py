@@ -9,7 +9,6 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from studies.design_optimization import build_cache
 from studies.design_optimization.corridor import Corridor, smooth_constraint
 from studies.design_optimization.problem import DesignSettings
 
@@ -39,12 +38,6 @@ def test_corridor_rejects_invalid_fields(field, value):
         Corridor(**{field: value})
 
 
-def test_build_settings_reject_invalid_fields():
-    for field, value in (("backend", "gpu"), ("optimization", "fast"), ("extra_flags", "-g")):
-        with pytest.raises(ValueError, match=field):
-            build_cache.BuildSettings(**{field: value})
-
-
 def test_smooth_corridor_constraint_implies_the_exact_region():
     corridor = Corridor()
     rng = np.random.default_rng(0)
@@ -59,20 +52,6 @@ def test_smooth_corridor_constraint_implies_the_exact_region():
     assert corridor.inside(centre[1:-1]).all()
     middle = centre[len(centre) // 2]
     assert not corridor.inside(middle + 2 * corridor.radius * corridor.binormal())[0]
-
-
-def test_build_cache_compiles_once_and_vm_fallback(tmp_path):
-    x = ca.MX.sym("x", 2)
-    f = ca.Function("f", [x], [ca.sin(x) * x[0]])
-    settings = build_cache.BuildSettings(build_dir=str(tmp_path))
-    if settings.find_compiler() is None:
-        pytest.skip("no C compiler")
-    first = build_cache.compiled("probe", {"probe_f": f}, settings)
-    second = build_cache.compiled("probe", {"probe_f": f}, settings)
-    assert first.backend == "c" and first.rebuilt and not second.rebuilt and first.library == second.library
-    assert np.allclose(np.asarray(second.functions["probe_f"]([0.3, 2.0])), np.asarray(f([0.3, 2.0])))
-    vm = build_cache.compiled("probe", {"probe_f": f}, build_cache.BuildSettings(backend="vm"))
-    assert vm.backend == "vm" and vm.functions["probe_f"] is f
 
 
 def test_corridor_case_quick(tmp_path):
