@@ -24,7 +24,8 @@ import numpy as np
 import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
 from studies.common import Progress, environment_note, parse_arguments, random_table2_configurations, write_table
-from studies.design_optimization.problem import DesignProblem, DesignSettings, optimize_from
+from studies.design_optimization.problem import DesignProblem, optimize_from
+from studies.design_optimization.settings import DesignSettings
 
 NAME = "workspace_sweep"
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from studies.design_optimization.corridor import Corridor, smooth_constraint
-from studies.design_optimization.problem import DesignSettings
+from studies.design_optimization.settings import DesignSettings
 
 
 @pytest.mark.parametrize("field, value", [
