@@ -139,10 +139,11 @@ class DesignProblem:
         return 1e-3 * ca.vertcat(beta1, beta2, beta3)
 
     def actuation_bounds(self):
-        """(lower, upper) of [alpha (3), beta_3 (mm), gap_12 (mm), gap_23 (mm)]."""
+        """(lower, upper) of [alpha (3), beta_3 (mm), gap_12 (mm), gap_23 (mm)] in the NLP."""
         L, s = self.total_lengths, self.settings
-        lower = np.array([-math.pi] * 3 + [0.0, 0.0, 0.0])
-        upper = np.array([math.pi] * 3 + [1e3 * (L[2] - s.min_exposed_length), 1e3 * (L[0] - L[1]), 1e3 * (L[1] - L[2])])
+        lower = np.array([-s.rotation_bound] * 3 + [0.0, 0.0, 0.0])
+        upper = np.array([s.rotation_bound] * 3 + [1e3 * (L[2] - s.min_exposed_length), 1e3 * (L[0] - L[1]),
+                                                   1e3 * (L[1] - L[2])])
         return lower, upper
 
     def actuation_variables_of(self, actuation: cc.Actuation) -> np.ndarray:

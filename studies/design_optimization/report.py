@@ -116,6 +116,7 @@ def scale_row(settings, result: dict, checks: list[dict], total_time_s: float, s
     return {
         "target_set": settings.target_set, "targets": settings.target_count, "start": start,
         "hessian": settings.hessian, "mu_strategy": settings.mu_strategy,
+        "alpha_bound_deg": round(float(np.degrees(settings.rotation_bound)), 3), "max_iter": settings.max_iter,
         "iterations": result["iterations_total"], "first_reached_iteration": result["first_reached_iteration"],
         "ipopt_time_s": result["ipopt_time_total_s"], "ipopt_cpu_s": result["cpu_time_total_s"],
         "total_time_s": total_time_s,

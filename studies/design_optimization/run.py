@@ -23,6 +23,8 @@ import json
 import time
 from dataclasses import replace
 
+import numpy as np
+
 import ctr_casadi as cc
 from ctr_casadi.codegen.functions import BACKENDS, FunctionBuildSettings
 from studies.common import Progress, environment_note, parse_arguments, write_table
@@ -48,7 +50,11 @@ def _arguments(parser) -> None:
     parser.add_argument("--mu-strategy", choices=MU_STRATEGIES, default=None)
     parser.add_argument("--no-stop-rule", action="store_true", help="run IPOPT to its own convergence")
     parser.add_argument("--max-iter", type=int, default=None, help="IPOPT iteration limit of the design NLP (default 400)")
-    parser.add_argument("--samples", type=int, default=None, help="random Table 2 samples for the starts (default 200)")
+    parser.add_argument("--samples", type=int, default=None, help="random Table 2 samples for the starts (default 2000)")
+    parser.add_argument("--design-start", default="table2",
+                        help='design the NLP starts from: "table2" or kappa_1..3 (1/m), Lc_1..3 (mm), comma-separated')
+    parser.add_argument("--rotation-bound", type=float, default=None,
+                        help="bound of the base rotations alpha_i in the NLP [deg] (default 360)")
     parser.add_argument("--scale", action="store_true", help="the scale table (targets x target sets)")
     parser.add_argument("--scale-counts", default="8,16,32,64", help="target counts of --scale")
     parser.add_argument("--scale-sets", default="ring,random", help="target sets of --scale")
@@ -59,7 +65,7 @@ def _arguments(parser) -> None:
 def settings_for(args) -> tuple[DesignSettings, int]:
     """(settings of the free-design NLP, IPOPT iteration limit of the fixed-design NLP)."""
     base = DesignSettings(pieces_per_section=2, target_count=4, max_iter=80, initial_samples=60) if args.quick \
-        else DesignSettings(pieces_per_section=7, target_count=8, max_iter=400, initial_samples=200)
+        else DesignSettings(pieces_per_section=7, target_count=8, max_iter=400, initial_samples=2000)
     changes = {"seed": args.seed, "threads": args.threads, "build": FunctionBuildSettings(backend=args.backend),
                "target_set": args.target_set, "progress": not args.no_progress, "stop_rule": not args.no_stop_rule}
     for name, value in (("target_count", args.targets), ("pieces_per_section", args.pieces), ("hessian", args.hessian),
@@ -67,7 +73,19 @@ def settings_for(args) -> tuple[DesignSettings, int]:
                         ("initial_samples", args.samples)):
         if value is not None:
             changes[name] = value
+    if args.rotation_bound is not None:
+        changes["rotation_bound"] = float(np.radians(args.rotation_bound))
     return replace(base, **changes), (30 if args.quick else 40)
+
+
+def design_start(args, problem: DesignProblem) -> np.ndarray:
+    """The design the free-design NLP starts from (``--design-start``)."""
+    if args.design_start == "table2":
+        return problem.table2_design
+    values = np.array([float(v) for v in args.design_start.split(",")])
+    if values.shape != problem.table2_design.shape:
+        raise ValueError(f"--design-start needs 6 numbers (kappa_1..3 in 1/m, Lc_1..3 in mm), got {args.design_start!r}")
+    return values
 
 
 def _sampling_bar(settings: DesignSettings):
@@ -102,7 +120,7 @@ def run_default(args, settings, fixed_max_iter) -> dict:
     result_fixed = fixed.optimize(problem.table2_design, actuation_start, unknowns_start, free_design=False,
                                   label="IPOPT, Table 2 design fixed")
     phases.step("done: NLP, design fixed")
-    result_free = problem.optimize(problem.table2_design, actuation_start, unknowns_start, free_design=True,
+    result_free = problem.optimize(design_start(args, problem), actuation_start, unknowns_start, free_design=True,
                                    label="IPOPT, design free")
     phases.step("done: NLP, design free")
     cosserat = cc.CosseratModel(problem.base_robot, steps_per_segment=COSSERAT_STEPS, point_force_slots=0)
@@ -195,10 +213,11 @@ def run_scale(args, settings) -> dict:
             s = replace(settings, target_count=K, target_set=target_set)
             problem = DesignProblem(s)
             actuation_start, unknowns_start, _ = _starts(problem)
-            result = problem.optimize(problem.table2_design, actuation_start, unknowns_start, free_design=True,
+            result = problem.optimize(design_start(args, problem), actuation_start, unknowns_start, free_design=True,
                                       label=f"IPOPT, {target_set} {K}")
             checks = verify(problem, result, None)
-            rows.append(scale_row(s, result, checks, time.perf_counter() - t0, "closest sample"))
+            start = f"closest of {s.initial_samples} samples, design {args.design_start}"
+            rows.append(scale_row(s, result, checks, time.perf_counter() - t0, start))
             write_table(rows, args.output / "scale", title="Design NLP at scale (every target verified by a cold solve)")
             phases.step(f"done: {target_set} {K}")
     return {"case": "scale", "rows": rows, "pieces_per_section": settings.pieces_per_section}

@@ -72,6 +72,11 @@ class DesignSettings:
     """Lc_i <= L_i - this [m]: straight tube kept for the actuation unit."""
     min_exposed_length: float = setting(0.010, number(0.0))
     """l_3 = L_3 - beta_3 >= this [m] (the outer tube sticks out of the base plate)."""
+    rotation_bound: float = setting(2 * math.pi, number(math.pi, 8 * math.pi))
+    """Bounds of the NLP's base rotations: alpha_i in [-this, this] [rad]. The rotations are
+    periodic; a bound at pi would block a target whose actuation has to rotate past it (measured:
+    random 16 targets, one target pinned at alpha = pi, 0.23 mm off after 150 iterations); 2 pi
+    leaves at least pi of room either way from any start in [-pi, pi]."""
     max_relative_rotation: float = setting(2 * math.pi / 3, number(0.0, 2 * math.pi, low_open=True))
     """|alpha_i - alpha_j| <= this [rad] for every pair of tubes (a general constraint row)."""
     stability_floor: float = setting(0.2, number(0.0))
@@ -120,8 +125,12 @@ class DesignSettings:
     """Stopping rule (3): consecutive settled iterations required."""
     settle_tip_motion: float = setting(1e-7, positive())
     """Fixed design: max tip motion [m] per iteration that counts as settled."""
-    initial_samples: int = setting(200, count(1))
-    """Random Table 2 actuations solved to pick each target's starting actuation."""
+    initial_samples: int = setting(2000, count(1))
+    """Random Table 2 actuations solved to pick each target's starting actuation (the closest
+    stable one, ``starts.py``). Measured (random 16 targets, 7 pieces): 200 samples led the
+    design NLP into a design that leaves two targets near the insertion axis 0.2 mm off
+    (150-300 iterations, from the Table 2 or the ring optimum's design); 2000 reach every target
+    of the random 16/32/64 sets (README scale table). 2000 cost a few seconds of batch C solves."""
     seed: int = setting(0, count(0))
     """Seed of the samples."""
     build: FunctionBuildSettings = setting(FunctionBuildSettings(), _instance(FunctionBuildSettings))

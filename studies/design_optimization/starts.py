@@ -1,6 +1,9 @@
 """Starting points of the design NLP: random Table 2 actuations solved once (the generated C solve
 of ``ctr_casadi.codegen``, or ``model.solve`` in the VM), and for each target the converged,
-stable sample whose tip is closest.
+stable sample whose tip is closest (margins computed only for the samples looked at).
+
+How many samples matters more than anything else measured at scale: the starts decide which
+design the NLP settles into (``DesignSettings.initial_samples``, README scale table).
 """
 
 from __future__ import annotations
@@ -25,10 +28,12 @@ def sample_solver(problem):
 
 
 def sample_actuations(problem) -> np.ndarray:
-    """``initial_samples`` random actuation variables (seeded) with |alpha_i - alpha_j| <= the bound."""
+    """``initial_samples`` random actuation variables (seeded), alpha_i in [-pi, pi] with
+    |alpha_i - alpha_j| <= the bound."""
     s = problem.settings
     rng = np.random.default_rng(s.seed)
     lower, upper = problem.actuation_bounds()
+    lower[:3], upper[:3] = -np.pi, np.pi  # every rotation once (the NLP may rotate further)
     samples = []
     while len(samples) < s.initial_samples:
         v = rng.uniform(lower, upper)
@@ -62,22 +67,38 @@ def solve_samples(problem, samples, progress=None):
     return np.array(converged), np.array(unknowns), np.array(tips)
 
 
-def stable_samples(problem, progress=None):
-    """(actuation variables, unknowns, tips) of the converged samples whose stability margin is
-    above the floor."""
-    samples = sample_actuations(problem)
-    converged, unknowns, tips = solve_samples(problem, samples, progress)
-    keep = np.flatnonzero(converged & np.all(np.isfinite(unknowns), axis=1))
-    margins, _ = problem.stability_margins(problem.table2_design, samples[keep], unknowns[keep])
-    keep = keep[margins > problem.settings.stability_floor]
-    if keep.size == 0:
-        raise RuntimeError("no converged, stable starting sample: raise initial_samples")
-    return samples[keep], unknowns[keep], tips[keep]
+def closest_stable(problem, samples, unknowns, tips, targets, chunk: int = 8) -> np.ndarray:
+    """Index of the closest sample with a stability margin above the floor, per target. The
+    margins (a Jacobian and an SVD each) are computed only for the samples that are looked at:
+    the ``chunk`` closest of every target still without a start, then the next ``chunk``."""
+    floor = problem.settings.stability_floor
+    ok = np.flatnonzero(np.all(np.isfinite(unknowns), axis=1))
+    orders = [ok[np.argsort(np.linalg.norm(tips[ok] - target, axis=1))] for target in targets]
+    margins = np.full(len(samples), np.nan)
+    chosen = np.full(len(targets), -1)
+    for depth in range(0, ok.size, chunk):
+        pending = np.flatnonzero(chosen < 0)
+        if pending.size == 0:
+            break
+        looked = [orders[i][depth : depth + chunk] for i in pending]
+        need = np.unique(np.concatenate(looked))
+        need = need[np.isnan(margins[need])]
+        if need.size:
+            margins[need] = problem.stability_margins(problem.table2_design, samples[need], unknowns[need])[0]
+        for i, candidates in zip(pending, looked):
+            stable = candidates[margins[candidates] > floor]
+            if stable.size:
+                chosen[i] = stable[0]
+    if np.any(chosen < 0):
+        raise RuntimeError("no converged, stable starting sample for some target: raise initial_samples")
+    return chosen
 
 
 def initial_guess(problem, progress=None):
     """For each target: the converged, stable Table 2 sample whose tip is closest;
     (actuation variables K x 6, unknowns K x (n + 3))."""
-    samples, unknowns, tips = stable_samples(problem, progress)
-    chosen = [int(np.argmin(np.linalg.norm(tips - t, axis=1))) for t in problem.settings.targets()]
+    samples = sample_actuations(problem)
+    converged, unknowns, tips = solve_samples(problem, samples, progress)
+    keep = np.flatnonzero(converged)
+    chosen = keep[closest_stable(problem, samples[keep], unknowns[keep], tips[keep], problem.settings.targets())]
     return samples[chosen].copy(), unknowns[chosen].copy()
