@@ -1,14 +1,11 @@
 """The build folder: one consistent build when processes generate the same library at once."""
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 from ctr_casadi.codegen.build import BUILD_INFO, Build, publish, read_build
 
-REPO = Path(__file__).resolve().parents[2]
+from .processes import run_at_once
 
 GENERATE = """
 import json, sys
@@ -25,14 +22,7 @@ print(json.dumps({"directory": str(generated.directory), "rebuilt": generated.re
 
 def test_two_processes_generating_at_once_leave_one_build(tmp_path):
     out = tmp_path / "builds"
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    processes = [subprocess.Popen([sys.executable, "-c", GENERATE, str(out)], stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
-    results = []
-    for process in processes:
-        stdout, stderr = process.communicate(timeout=600)
-        assert process.returncode == 0, stderr
-        results.append(json.loads(stdout.strip().splitlines()[-1]))
+    results = run_at_once(GENERATE, str(out))
     assert all(r["converged"] for r in results)
     folders = sorted(p.name for p in out.iterdir())
     assert len(folders) == 1, folders  # no temporary or second folder left behind

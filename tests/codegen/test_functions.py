@@ -1,12 +1,7 @@
 """compile_functions: named Functions compiled once through the build cache, loaded back, and the
 VM where there is no compiler."""
 
-import json
-import os
-import subprocess
-import sys
 import warnings
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -15,7 +10,7 @@ import pytest
 from ctr_casadi.codegen import functions as compiled_functions
 from ctr_casadi.codegen.functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 
-REPO = Path(__file__).resolve().parents[2]
+from .processes import run_at_once
 
 
 def probe_functions() -> dict:
@@ -96,14 +91,7 @@ print(json.dumps({"directory": str(built.build.directory), "rebuilt": built.rebu
 def test_two_processes_compiling_at_once_leave_one_build(tmp_path):
     if FunctionBuildSettings().resolved_compiler() is None:
         pytest.skip("no C compiler")
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    processes = [subprocess.Popen([sys.executable, "-c", BUILD, str(tmp_path)], stdout=subprocess.PIPE,
-                                  stderr=subprocess.PIPE, text=True, env=env) for _ in range(2)]
-    results = []
-    for process in processes:
-        stdout, stderr = process.communicate(timeout=300)
-        assert process.returncode == 0, stderr
-        results.append(json.loads(stdout.strip().splitlines()[-1]))
+    results = run_at_once(BUILD, str(tmp_path))
     assert len(list(tmp_path.iterdir())) == 1 and len({r["directory"] for r in results}) == 1
     assert sorted(r["rebuilt"] for r in results) == [False, True]  # one published, one reused
     assert all(r["value"] == pytest.approx(np.exp(0.5) * 2.0) for r in results)
