@@ -20,10 +20,14 @@ controller header (``header``, from ``templates/``) are compiled with the system
 ``GeneratedModel`` calls the library from Python through ctypes (``runtime``, ``ctypes_api``,
 ``stepper``).
 
+``compile_functions(name, {role: Function})`` (``functions``) compiles any other named Functions
+(an NLP's kernels, say) into one library through the same build cache and loads them back as
+``casadi.external``; CasADi's VM where there is no compiler.
+
 The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``solve``,
 ``warm_step``, ``batch_chain``, ``roles`` (which Functions go into a library), ``header``,
 ``build``, ``ctypes_api`` (``CompiledFunction``, ``Workspace``, ``Sparsity``), ``stepper``
-(``WarmStepper``), ``runtime`` (``GeneratedModel``).
+(``WarmStepper``), ``runtime`` (``GeneratedModel``), ``functions`` (``compile_functions``).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from dataclasses import fields, replace
 
 from ..models.base import ShapeModel
 from .build import build_hash, build_library
+from .functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 from .header import controller_header
 from .roles import PYTHON_ONLY_ROLES, generated_function_roles, generated_functions, named_for_c
 from .batch_chain import BATCH_CHAIN_OUTPUTS, batch_chain_function
@@ -94,7 +99,7 @@ def with_batch_chain(generated: GeneratedModel) -> GeneratedModel:
     return chained
 
 
-__all__ = ["BATCH_CHAIN_OUTPUTS", "CodegenSettings", "CompiledFunction", "GeneratedModel", "Sparsity", "TipSolve",
-           "WARM_STEP_OUTPUTS", "WarmStep", "WarmStepper", "Workspace", "batch_chain_function", "build_hash",
+__all__ = ["BATCH_CHAIN_OUTPUTS", "CodegenSettings", "CompiledFunction", "CompiledFunctions", "FunctionBuildSettings", "GeneratedModel", "Sparsity", "TipSolve",
+           "WARM_STEP_OUTPUTS", "WarmStep", "WarmStepper", "Workspace", "batch_chain_function", "build_hash", "compile_functions",
            "default_build_dir", "generate", "generated_function_roles", "generated_functions", "rootfinder",
            "solve_functions", "warm_step_function", "with_batch_chain"]
