@@ -186,7 +186,7 @@ def test_shooting_and_paper_formulations_give_the_same_shape(table2, order, actu
     np.testing.assert_allclose(paper.torsion, shooting.torsion, rtol=0, atol=1e-7)
     # The paper's fixed point holds: the fed-back corners are the computed ones.
     corners = paper.unknowns[3:].reshape(-1, 3)
-    np.testing.assert_allclose(corners, paper.backbone[1:], rtol=0, atol=SAME_ROOT)
+    np.testing.assert_allclose(corners, paper.extras["corner_positions"].T, rtol=0, atol=SAME_ROOT)
 
 
 def test_paper_formulation_starts_from_the_pcc_corners(table2, demo_actuation, table3_loads):
@@ -196,7 +196,7 @@ def test_paper_formulation_starts_from_the_pcc_corners(table2, demo_actuation, t
     guess = model.default_guess(q, w, p)
     pcc = cc.PCCModel(table2, pieces_per_section=5).solve(actuation)
     np.testing.assert_array_equal(guess[:3], 0.0)
-    np.testing.assert_allclose(guess[3:].reshape(-1, 3), pcc.backbone[1:], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(guess[3:].reshape(-1, 3), pcc.extras["corner_positions"].T, rtol=0, atol=1e-15)
 
 
 # --- accuracy against Cosserat -----------------------------------------------------------
