@@ -77,8 +77,11 @@ def error_table(table2, reference_set):
 
 
 # --- exact pieces ------------------------------------------------------------------------
+# The arc coefficients are polynomials valid up to a piece angle of physics.PHI_MAX = 2 rad: the
+# last case is at the bound (40 1/m over 50 mm); tests/models/test_pcs_order4.py checks that a
+# longer piece (8 rad) is reported by the piece-angle guard.
 @pytest.mark.parametrize(
-    "u, h", [((0.0, 6.0), 0.01), ((-3.0, 4.0), 0.05), ((1e-7, -2e-7), 0.02), ((0.0, 0.0), 0.03), ((40.0, 0.0), 0.2)]
+    "u, h", [((0.0, 6.0), 0.01), ((-3.0, 4.0), 0.05), ((1e-7, -2e-7), 0.02), ((0.0, 0.0), 0.03), ((40.0, 0.0), 0.05)]
 )
 def test_arc_piece_is_the_exponential_of_the_constant_strain(u, h):
     f = _arc_piece_function()
@@ -109,7 +112,9 @@ def test_straight_piece_jacobian_is_finite_and_exact():
     assert value[11, 2] == pytest.approx(1.0, abs=1e-15)
 
 
-def test_sinc_is_continuous_across_its_taylor_branch():
+def test_sinc_is_exact_and_smooth_near_zero():
+    # (Once an if_else between a Taylor branch and sin(x)/x at x^2 = 1e-2; now one polynomial,
+    # checked on both sides of that old threshold and at 0, value and derivative.)
     x2 = ca.SX.sym("x2")
     f = ca.Function("f", [x2], [sinc_of_square(x2), ca.gradient(sinc_of_square(x2), x2)])
     for value in (1e-2 * (1 - 1e-12), 1e-2 * (1 + 1e-12)):
