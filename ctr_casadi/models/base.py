@@ -37,12 +37,37 @@ def check_nodes_per_segment(name: str, value) -> int:
     return integer(name, value, 1, MAX_NODES_PER_SEGMENT)
 
 
+def skipping_empty_segments(section: ca.Function) -> ca.Function:
+    """``section(y, *args) -> (states, *others)`` (the nodes of one segment, a mapaccum) as a
+    short-circuiting switch ``(empty, y, *args)``: if ``empty`` is nonzero only the incoming state
+    repeated (and zeros for the other outputs) comes out, and the section is not evaluated.
+
+    Unused point-force slots (a zero force at s = 0) and curvature starts inside the actuation
+    unit give segments of length exactly 0, whose nodes all equal the incoming state: skipping them
+    gives the same states, and their derivatives with respect to y stay the identity, so Newton's
+    Jacobian is unchanged. What is dropped is the derivative with respect to the length of the
+    empty segment itself, i.e. the one-sided derivative at coinciding transition points, where
+    the shape is not differentiable anyway. CasADi generates ``if/else`` C for the switch and
+    evaluates one branch in its virtual machine; its derivatives are switches of the branches'
+    derivatives (``Function.if_else``)."""
+    args = [ca.MX.sym(section.name_in(k), section.sparsity_in(k)) for k in range(section.n_in())]
+    nodes = section.size2_out(0)
+    outputs = [ca.repmat(args[0], 1, nodes)]
+    outputs += [ca.MX.zeros(section.size1_out(k), section.size2_out(k)) for k in range(1, section.n_out())]
+    empty = ca.Function(section.name() + "_empty", args, outputs, section.name_in(), section.name_out())
+    return ca.Function.if_else(section.name() + "_or_empty", empty, section)
+
+
 class ShapeModel:
     """Base class of the models. Subclasses implement ``_build_graph``; the named layouts
     ``load_layout``, ``state_layout`` and ``design_layout`` say where everything sits in w, the
     state matrix and p."""
 
     name = "model"
+    #: Zero-length segments skip their pieces or RK4 steps (``skipping_empty_segments``), so that
+    #: unused point-force slots cost nothing. False only to measure what they cost (the benchmark's
+    #: before/after rows, ``ctr_casadi.bench.error_cost``); set it on a subclass, before the graph is built.
+    skip_empty_segments = True
     #: Backbone points per node interval in a Solution (``models.sampling``); the node spacing of
     #: a model decides how many a smooth drawing needs.
     default_samples_per_piece = 1
@@ -106,6 +131,23 @@ class ShapeModel:
             names.append(key)
             outputs.append(value)
         return ca.Function(self.name, [z, q, w, p], outputs, ["z", "q", "w", "p"], names)
+
+    def _chain_segments(self, section: ca.Function, y, lengths, segment_arguments):
+        """Run ``section`` (the nodes of one segment: (y, *args) -> (states, *others)) segment
+        after segment from the base state ``y``, with ``segment_arguments[j]`` the other inputs of
+        segment j and ``lengths`` its length (a segment of length 0 is skipped, see
+        ``skipping_empty_segments``). Returns (the state matrix, base state first; the tip
+        state; each other output concatenated over the segments)."""
+        switch = skipping_empty_segments(section) if self.skip_empty_segments else None
+        columns, others = [y], [[] for _ in range(section.n_out() - 1)]
+        for j, args in enumerate(segment_arguments):
+            out = switch(lengths[j] == 0, y, *args) if switch is not None else section(y, *args)
+            out = out if isinstance(out, (list, tuple)) else [out]
+            columns.append(out[0])
+            for k, value in enumerate(out[1:]):
+                others[k].append(value)
+            y = out[0][:, -1]
+        return ca.horzcat(*columns), y, [ca.horzcat(*values) for values in others]
 
     def _build_graph(self) -> ca.Function:  # pragma: no cover - abstract
         raise NotImplementedError

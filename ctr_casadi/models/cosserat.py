@@ -105,12 +105,8 @@ class CosseratModel(ShapeModel):
         ei_total = ca.sum1(ei)
         m0 = ca.vertcat(z[0] * ei_total, z[1] * ei_total, ca.dot(gj, tau0))
         y = initial_state(self.state_layout, alpha, beta, tau0, m0)
-        columns = [y]
-        for j in range(seg_par.shape[1]):
-            ys = steps(y, seg_par[:, j], seg_len[j] / self.steps_per_segment)
-            columns.append(ys)
-            y = ys[:, -1]
-        states = ca.horzcat(*columns)
+        arguments = [(seg_par[:, j], seg_len[j] / self.steps_per_segment) for j in range(seg_par.shape[1])]
+        states, y, _ = self._chain_segments(steps, y, seg_len, arguments)
         R_tip = self.state_layout.rotation(y)
         moment_error = distal_moment_error(R_tip, y[self.state_layout.moment], tip_moment)
         tau_target = distal_torsion_target(R_tip, tip_moment, gj, n)

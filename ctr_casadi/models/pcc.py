@@ -72,12 +72,8 @@ class PCCModel(ShapeModel):
         z, q, w, p = self._mx_inputs(0)
         seg_par, seg_len = self._layout_function()(q, w, p)
         y = states.column(0, ca.DM.zeros(3), ca.DM.eye(3), ca.DM.zeros(3), q[0:n], ca.DM.zeros(n))
-        columns = [y]
-        for j in range(seg_par.shape[1]):
-            ys = pieces(y, seg_par[:, j], seg_len[j] / N)
-            columns.append(ys)
-            y = ys[:, -1]
-        states_out = ca.horzcat(*columns)
+        arguments = [(seg_par[:, j], seg_len[j] / N) for j in range(seg_par.shape[1])]
+        states_out, _, _ = self._chain_segments(pieces, y, seg_len, arguments)
         extras = {
             "corner_positions": states_out[states.position, 1:],
             "distal_torsion": ca.MX.zeros(n),

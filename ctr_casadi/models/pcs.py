@@ -250,16 +250,11 @@ class PCSModel(ShapeModel):
             tau0 = z[2 : 2 + n]
             m0 = ca.vertcat(z[0], z[1], z[2 + n]) * ca.sum1(ei)
         y = initial_state(states, alpha, beta, tau0, m0)
-        columns = [y]
+        arguments = []
         for j in range(seg_par.shape[1]):
             cols = slice(j * N, (j + 1) * N)
-            args = [y, seg_par[:, j], seg_len[j] / N, piece_forces[:, cols]]
-            if fed_back:
-                args.append(about[:, cols])
-            ys = pieces(*args)
-            columns.append(ys)
-            y = ys[:, -1]
-        states_out = ca.horzcat(*columns)
+            arguments.append([seg_par[:, j], seg_len[j] / N, piece_forces[:, cols]] + ([about[:, cols]] if fed_back else []))
+        states_out, y, _ = self._chain_segments(pieces, y, seg_len, arguments)
         corners_out = states_out[states.position, 1:]
         R_tip = states.rotation(y)
         tau_tip = y[states.torsion]
