@@ -96,7 +96,6 @@ class CosseratModel(ShapeModel):
     def _build_graph(self) -> ca.Function:
         n = self.n_tubes
         step = self._rk4_step_function()
-        steps = step.mapaccum("cosserat_segment", self.steps_per_segment)
         layout = self._layout_function()
         z, q, w, p = self._mx_inputs()
         seg_par, seg_len, ei, gj, tip_moment = layout(q, w, p)
@@ -106,7 +105,7 @@ class CosseratModel(ShapeModel):
         m0 = ca.vertcat(z[0] * ei_total, z[1] * ei_total, ca.dot(gj, tau0))
         y = initial_state(self.state_layout, alpha, beta, tau0, m0)
         arguments = [(seg_par[:, j], seg_len[j] / self.steps_per_segment) for j in range(seg_par.shape[1])]
-        states, y, _ = self._chain_segments(steps, y, seg_len, arguments)
+        states, y, _ = self._chain_segments(step, self.steps_per_segment, y, seg_len, arguments, "cosserat_segment")
         R_tip = self.state_layout.rotation(y)
         moment_error = distal_moment_error(R_tip, y[self.state_layout.moment], tip_moment)
         tau_target = distal_torsion_target(R_tip, tip_moment, gj, n)

@@ -68,12 +68,11 @@ class PCCModel(ShapeModel):
 
     def _build_graph(self) -> ca.Function:
         n, N, states = self.n_tubes, self.pieces_per_section, self.state_layout
-        pieces = self._piece_function().mapaccum(self.name + "_section", N)
         z, q, w, p = self._mx_inputs(0)
         seg_par, seg_len = self._layout_function()(q, w, p)
         y = states.column(0, ca.DM.zeros(3), ca.DM.eye(3), ca.DM.zeros(3), q[0:n], ca.DM.zeros(n))
         arguments = [(seg_par[:, j], seg_len[j] / N) for j in range(seg_par.shape[1])]
-        states_out, _, _ = self._chain_segments(pieces, y, seg_len, arguments)
+        states_out, _, _ = self._chain_segments(self._piece_function(), N, y, seg_len, arguments, self.name + "_section")
         extras = {
             "corner_positions": states_out[states.position, 1:],
             "distal_torsion": ca.MX.zeros(n),

@@ -238,7 +238,6 @@ class PCSModel(ShapeModel):
     def _build_graph(self) -> ca.Function:
         n, N, states = self.n_tubes, self.pieces_per_section, self.state_layout
         fed_back = self.formulation == "paper"
-        pieces = self._piece_function(fed_back).mapaccum(self.name + "_section", N)
         z, q, w, p = self._mx_inputs(self._n_graph_unknowns())
         seg_par, seg_len, ei, gj, tip_moment, piece_forces = self._layout_function()(q, w, p)
         alpha, beta = q[0:n], q[n : 2 * n]
@@ -254,7 +253,8 @@ class PCSModel(ShapeModel):
         for j in range(seg_par.shape[1]):
             cols = slice(j * N, (j + 1) * N)
             arguments.append([seg_par[:, j], seg_len[j] / N, piece_forces[:, cols]] + ([about[:, cols]] if fed_back else []))
-        states_out, y, _ = self._chain_segments(pieces, y, seg_len, arguments)
+        states_out, y, _ = self._chain_segments(self._piece_function(fed_back), N, y, seg_len, arguments,
+                                                self.name + "_section")
         corners_out = states_out[states.position, 1:]
         R_tip = states.rotation(y)
         tau_tip = y[states.torsion]

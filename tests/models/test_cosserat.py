@@ -3,13 +3,14 @@ global equilibrium of the solved rod."""
 
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 import ctr_casadi as cc
 
-from ..conftest import TIGHT_SOLVER
+from ..conftest import ROUND_OFF, TIGHT_SOLVER
 from ..references import cantilever_tip_deflection, circular_arc_chain, elastica_cantilever_tip
 
 @pytest.fixture(scope="module")
@@ -216,3 +217,32 @@ def test_graph_takes_design_parameters(table2):
     ref = circular_arc_chain(other, actuation)
     assert sol.converged
     assert np.linalg.norm(sol.tip_position - ref["tip_position"]) < 1e-8
+
+
+class _CosseratWithoutSkipping(cc.CosseratModel):
+    skip_empty_segments = False
+
+
+def test_unused_point_force_slots_change_nothing(table2, demo_actuation, table3_loads):
+    """Two unused slots are zero-length segments, skipped in the graph: the solution is the one of
+    the model without slots, and values and derivatives (in every input) are those of the graph
+    that evaluates the skipped RK4 steps."""
+    without = cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0)
+    skipping = cc.CosseratModel(table2, steps_per_segment=8)
+    evaluating = _CosseratWithoutSkipping(table2, steps_per_segment=8)
+    a, b = without.solve(demo_actuation, table3_loads), skipping.solve(demo_actuation, table3_loads)
+    assert a.converged and b.converged
+    np.testing.assert_allclose(b.unknowns, a.unknowns, rtol=0, atol=ROUND_OFF)
+    np.testing.assert_allclose(b.tip_position, a.tip_position, rtol=0, atol=ROUND_OFF)
+    np.testing.assert_allclose(b.backbone, a.backbone, rtol=0, atol=ROUND_OFF)
+    q, w, p = skipping.encode(demo_actuation, table3_loads)
+    checked = []
+    for model in (skipping, evaluating):
+        f = model.residual_function
+        z_, q_, w_, p_ = (ca.MX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(4))
+        jacobian = ca.Function("j", [z_, q_, w_, p_], [ca.jacobian(f(z_, q_, w_, p_), ca.vertcat(z_, q_, w_, p_))])
+        states = model.graph.call({"z": b.unknowns, "q": q, "w": w, "p": p})["states"]
+        checked.append([np.asarray(states), np.asarray(jacobian(b.unknowns, q, w, p))])
+    for mine, theirs in zip(*checked):
+        assert np.all(np.isfinite(mine))
+        np.testing.assert_allclose(mine, theirs, rtol=0, atol=ROUND_OFF * max(1.0, np.abs(theirs).max()))
