@@ -24,12 +24,18 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, stability_margin
+from .physics import PHI_MAX
 from .sampling import sample_between_nodes
 from .solution import Solution
 
 #: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
 #: the output grows with it (10 000 nodes per segment is already far past any accuracy need).
 MAX_NODES_PER_SEGMENT = 10_000
+
+
+#: Graph output of the models made of exact exponentials (PCS, PCC): the largest phi^2 [rad^2]
+#: of any exponential any piece evaluated; its coefficients are valid up to ``physics.PHI_MAX``.
+PIECE_ANGLE_OUTPUT = "piece_angle_squared"
 
 
 def check_nodes_per_segment(name: str, value) -> int:
@@ -163,6 +169,22 @@ class ShapeModel:
                 others[k].append(value)
             y = out[0][:, -1]
         return ca.horzcat(*columns), y, [ca.horzcat(*values) for values in others]
+
+    @property
+    def piece_angle_function(self) -> ca.Function:
+        """(z, q, w, p) -> (piece_angle_ratio, piece_angle_ok): the largest bending angle of any
+        exponential of any piece over ``physics.PHI_MAX``, and 1 if it is <= 1 (the polynomial
+        arc coefficients were valid on every piece), else 0. A status to report: nothing is
+        clamped. Only models made of exact exponentials (PCS, PCC) have it."""
+        if PIECE_ANGLE_OUTPUT not in self.graph.name_out():
+            raise ValueError(f"the {self.name} model has no pieces with a bounded angle")
+        if not hasattr(self, "_piece_angle_function"):
+            z, q, w, p = (ca.MX.sym(self.graph.name_in(k), self.graph.sparsity_in(k)) for k in range(4))
+            phi2 = self.graph.call({"z": z, "q": q, "w": w, "p": p})[PIECE_ANGLE_OUTPUT]
+            self._piece_angle_function = ca.Function(
+                self.name + "_piece_angle", [z, q, w, p], [ca.sqrt(phi2) / PHI_MAX, phi2 <= PHI_MAX**2],
+                ["z", "q", "w", "p"], ["piece_angle_ratio", "piece_angle_ok"])
+        return self._piece_angle_function
 
     def _build_graph(self) -> ca.Function:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -350,6 +372,9 @@ class ShapeModel:
             for key, value in outputs.items()
             if key not in ("residual", "tip_position", "tip_rotation", "states") and key not in skip
         }
+        if PIECE_ANGLE_OUTPUT in extras:
+            # [rad]; compare with physics.PHI_MAX (the graph keeps phi^2: sqrt has no derivative at 0)
+            extras["max_piece_angle"] = float(np.sqrt(extras[PIECE_ANGLE_OUTPUT].item()))
         return Solution(
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),

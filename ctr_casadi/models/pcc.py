@@ -4,6 +4,8 @@ Torsionally rigid tubes (theta_i = alpha_i everywhere, no transmission twist) an
 curvature of each section is the bending-stiffness-weighted mean of the precurvature vectors of
 the tubes present, u = sum_i EI_i u*_i(alpha_i) / sum_i EI_i, and every section is an exact
 circular arc. There is nothing to solve (no unknowns; ``Solution.strategy == "closed-form"``).
+The arcs' coefficients are polynomials valid up to a piece angle of ``physics.PHI_MAX``; the graph
+reports the largest (``piece_angle_squared``, ``Solution.extras["max_piece_angle"]``).
 
 The loads passed to ``solve`` are validated and then IGNORED, as the paper states for PCC (only
 point-force locations matter, because they are transition points and so corners). Sections are
@@ -21,8 +23,8 @@ import casadi as ca
 import numpy as np
 
 from ..layout.segments import arc_layout
-from .base import ShapeModel, check_nodes_per_segment
-from .physics import SegmentParameters, arc_piece, bending_curvature
+from .base import PIECE_ANGLE_OUTPUT, ShapeModel, check_nodes_per_segment
+from .physics import SegmentParameters, arc_piece, bending_angle_squared, bending_curvature
 
 
 class PCCModel(ShapeModel):
@@ -51,10 +53,12 @@ class PCCModel(ShapeModel):
         h = ca.SX.sym("h")
         ei, kappa, _, _ = parameters.split(c)
         R, theta = states.rotation(y), y[states.twist_angle]
-        R_piece, d_piece = arc_piece(bending_curvature(ei, kappa, theta, ca.SX.zeros(2)), h)
+        u_xy = bending_curvature(ei, kappa, theta, ca.SX.zeros(2))
+        R_piece, d_piece = arc_piece(u_xy, h)
         y_next = states.column(y[states.arc_length] + h, y[states.position] + R @ d_piece, R @ R_piece,
                                ca.SX.zeros(3), theta, y[states.torsion])
-        return ca.Function(self.name + "_piece", [y, c, h], [y_next], ["y", "c", "h"], ["y_next"], {"cse": True})
+        return ca.Function(self.name + "_piece", [y, c, h], [y_next, bending_angle_squared(u_xy, h)], ["y", "c", "h"],
+                           ["y_next", "phi2"], {"cse": True})
 
     def _layout_function(self) -> ca.Function:
         """(q, w, p) -> segment parameters and lengths (SX)."""
@@ -72,11 +76,13 @@ class PCCModel(ShapeModel):
         seg_par, seg_len = self._layout_function()(q, w, p)
         y = states.column(0, ca.DM.zeros(3), ca.DM.eye(3), ca.DM.zeros(3), q[0:n], ca.DM.zeros(n))
         arguments = [(seg_par[:, j], seg_len[j] / N) for j in range(seg_par.shape[1])]
-        states_out, _, _ = self._chain_segments(self._piece_function(), N, y, seg_len, arguments, self.name + "_section")
+        states_out, _, (angles,) = self._chain_segments(self._piece_function(), N, y, seg_len, arguments,
+                                                        self.name + "_section")
         extras = {
             "corner_positions": states_out[states.position, 1:],
             "distal_torsion": ca.MX.zeros(n),
             "distal_torsion_target": ca.MX.zeros(n),
+            PIECE_ANGLE_OUTPUT: ca.mmax(angles),
         }
         return self._graph_function(z, q, w, p, ca.MX.zeros(0, 1), states_out, extras)
 

@@ -26,6 +26,20 @@ corner (half a piece along the proximal arc, half a step of theta and tau); thet
 with the midpoint values, and the distributed load of a piece is split half and half onto its two
 corners (n_j = n at the piece midpoint). Still a chain of exact arcs; error O(h^2).
 
+order=4: the strain at the two Gauss-Legendre points of each piece (from a Taylor predictor of
+the exact ODE), the piece the fourth-order Magnus step on SE(3) (still one exact exponential per
+piece), the moment corrected for the distributed load along the piece, torsion and angles by the
+two-point Gauss rule; n_j = n at the piece midpoint and the segment column also carries the force
+per length (``pcs_pieces``). Error O(h^4). In the paper formulation the corner forces are lumped
+(eq. 38) and the fed-back moment a is built from them, so the piece sees a constant load: still
+O(h^4) with point and tip loads, but O(h^2) in distributed loads and self-weight (making those
+fourth order would need the tangents at the corners in a, which the paper's unknowns P lack).
+
+Every exponential of a piece uses polynomial coefficients valid up to a bending angle of
+``physics.PHI_MAX`` (2 rad) per piece; the graph reports the largest (``piece_angle_squared``,
+``Solution.extras["max_piece_angle"]``, ``piece_angle_function``) and never clamps it. Zero-length
+segments (unused point-force slots) are skipped in the graph (``base.skipping_empty_segments``).
+
 Two formulations of the same discrete equations (``formulation=``):
 
 * ``"shooting"`` (default): unknowns z = [m_xy(0) / sum EI, tau(0), m_z(0) / sum EI] (n + 3, all
@@ -46,7 +60,8 @@ Two formulations of the same discrete equations (``formulation=``):
   (eq. 27: P = xi(q, w, P, tau_0)). At convergence both formulations give the same chain.
 
 The graph has extra outputs ``corner_positions`` (3 x N, the computed corners), ``distal_torsion``
-(tau_L) and ``distal_torsion_target`` (tau_w), used by the Lyapunov loop and by studies.
+(tau_L) and ``distal_torsion_target`` (tau_w), used by the Lyapunov loop and by studies, and
+``piece_angle_squared`` (the largest phi^2 of any piece).
 """
 
 from __future__ import annotations
@@ -58,10 +73,10 @@ import numpy as np
 
 from ..layout.segments import arc_layout
 from ..numerics.lyapunov import LyapunovSettings, LyapunovSolver
-from .base import ShapeModel, check_nodes_per_segment
+from .base import PIECE_ANGLE_OUTPUT, ShapeModel, check_nodes_per_segment
 from .pcc import PCCModel
-from .physics import (SegmentParameters, arc_piece, bending_curvature, distal_moment_error, distal_torsion_target,
-                      initial_state, torsion_rate)
+from .pcs_pieces import ORDERS, piece_function, segment_parameters
+from .physics import distal_moment_error, distal_torsion_target, initial_state
 
 FORMULATIONS = ("shooting", "paper")
 SOLVERS = ("newton", "lyapunov")
@@ -75,8 +90,10 @@ class PCSModel(ShapeModel):
     robot : Robot
     pieces_per_section : int >= 1
         Equal pieces in every section (stretch between consecutive transition points).
-    order : 1 or 2
-        1 = the paper's proximal-corner strain (O(h)); 2 = midpoint strain (O(h^2), default).
+    order : 1, 2 or 4
+        1 = the paper's proximal-corner strain (O(h)); 2 = midpoint strain (O(h^2), default);
+        4 = Gauss-point strains and a Magnus-4 piece (O(h^4); O(h^2) in distributed loads with
+        formulation="paper").
     formulation : "shooting" (default) or "paper"
         Unknowns [m_xy(0)/sum EI, tau(0)] with the moment carried, or the paper's [tau(0), P]
         with the corner positions fed back (module docstring).
@@ -104,8 +121,9 @@ class PCSModel(ShapeModel):
         samples_per_piece: int | None = None,
     ):
         check_nodes_per_segment("pieces_per_section", pieces_per_section)
-        if isinstance(order, bool) or order not in (1, 2):
-            raise ValueError(f"order must be 1 (the paper's scheme) or 2 (midpoint strain), got {order!r}")
+        if isinstance(order, bool) or order not in ORDERS:
+            raise ValueError(f"order must be 1 (the paper's scheme), 2 (midpoint strain) or 4 (Gauss-point strains), "
+                             f"got {order!r}")
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}, got {formulation!r}")
         self._check_solver_name(solver, formulation)
@@ -147,46 +165,9 @@ class PCSModel(ShapeModel):
 
     # --- physics -------------------------------------------------------------------------
     def _piece_function(self, fed_back: bool) -> ca.Function:
-        """One piece (corner j -> corner j+1) as a small SX Function.
-
-        Inputs: y (state at the proximal corner), c (segment parameters, ``SegmentParameters``),
-        h (piece length), n (internal force on the piece, lumped loads), a (only if ``fed_back``:
-        the moment about the base origin of the loads beyond the proximal corner,
-        M_tip + sum P_k x f_k, so that eq. 6 reads m(r) = a - r x n).
-        """
-        states = self.state_layout
-        y = ca.SX.sym("y", states.size)
-        c = ca.SX.sym("c", SegmentParameters(self.n_tubes).size)
-        h = ca.SX.sym("h")
-        force = ca.SX.sym("n", 3)
-        ei, kappa, ratio, present = SegmentParameters(self.n_tubes).split(c)
-        s, position, R = y[states.arc_length], y[states.position], states.rotation(y)
-        theta, tau = y[states.twist_angle], y[states.torsion]
-        inputs, names = [y, c, h, force], ["y", "c", "h", "n"]
-        if fed_back:
-            about_origin = ca.SX.sym("a", 3)
-            inputs.append(about_origin)
-            names.append("a")
-            moment = about_origin - ca.cross(position, force)  # eq. 6 with the fed-back corners
-        else:
-            moment = y[states.moment]
-
-        u0 = bending_curvature(ei, kappa, theta, R.T @ moment)
-        if self.order == 1:
-            u_piece, theta_rate, tau_rate = u0, present * tau, torsion_rate(ratio, kappa, theta, u0)
-        else:
-            # Predict the midpoint: half a piece along the proximal arc, half an Euler step.
-            R_half, d_half = arc_piece(u0, h / 2)
-            theta_mid = theta + h / 2 * present * tau
-            tau_mid = tau + h / 2 * torsion_rate(ratio, kappa, theta, u0)
-            m_mid = moment - ca.cross(R @ d_half, force)
-            u_piece = bending_curvature(ei, kappa, theta_mid, (R @ R_half).T @ m_mid)
-            theta_rate, tau_rate = present * tau_mid, torsion_rate(ratio, kappa, theta_mid, u_piece)
-        R_piece, d_piece = arc_piece(u_piece, h)
-        step = R @ d_piece
-        y_next = states.column(s + h, position + step, R @ R_piece, moment - ca.cross(step, force),
-                               theta + h * theta_rate, tau + h * tau_rate)
-        return ca.Function(self.name + "_piece", inputs, [y_next], names, ["y_next"], {"cse": True})
+        """One piece (corner j -> corner j+1) of this model's order as a small SX Function
+        (y, c, h, n[, a]) -> (y_next, phi2) (``pcs_pieces``)."""
+        return piece_function(self.state_layout, self.order, fed_back, self.name + "_piece")
 
     def _layout_function(self) -> ca.Function:
         """(q, w, p) -> segment parameters, lengths, stiffnesses, tip moment and the lumped
@@ -196,10 +177,11 @@ class PCSModel(ShapeModel):
         lay = arc_layout(q, w, p, n, k)
         tubes = lay.tubes
         ei, gj = tubes.bending_stiffness, tubes.torsional_stiffness
-        parameters = SegmentParameters(n)
+        parameters = segment_parameters(n, self.order, self.formulation == "paper")
         columns, piece_forces = [], []
         # Where in a piece its distributed load is lumped (eq. 38): order 1 puts all of it on the
-        # distal corner (n = n(proximal corner)), order 2 half on each corner (n = n(midpoint)).
+        # distal corner (n = n(proximal corner)), order 2 half on each corner (n = n(midpoint));
+        # order 4 gets n(midpoint) and, carrying the moment, f to integrate it along the piece.
         offset = 0.0 if self.order == 1 else 0.5
         for seg in lay.segments:
             columns.append(parameters.column(seg, tubes))
@@ -253,8 +235,8 @@ class PCSModel(ShapeModel):
         for j in range(seg_par.shape[1]):
             cols = slice(j * N, (j + 1) * N)
             arguments.append([seg_par[:, j], seg_len[j] / N, piece_forces[:, cols]] + ([about[:, cols]] if fed_back else []))
-        states_out, y, _ = self._chain_segments(self._piece_function(fed_back), N, y, seg_len, arguments,
-                                                self.name + "_section")
+        states_out, y, (angles,) = self._chain_segments(self._piece_function(fed_back), N, y, seg_len, arguments,
+                                                        self.name + "_section")
         corners_out = states_out[states.position, 1:]
         R_tip = states.rotation(y)
         tau_tip = y[states.torsion]
@@ -268,6 +250,7 @@ class PCSModel(ShapeModel):
             "corner_positions": corners_out,
             "distal_torsion": tau_tip,
             "distal_torsion_target": tau_target,
+            PIECE_ANGLE_OUTPUT: ca.mmax(angles),
         }
         return self._graph_function(z, q, w, p, residual, states_out, extras)
 

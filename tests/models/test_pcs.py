@@ -126,8 +126,9 @@ def test_sinc_is_exact_and_smooth_near_zero():
     assert (s0, ds0) == (1.0, pytest.approx(-1 / 6, abs=1e-16))
 
 
-def test_graph_jacobian_is_finite_where_pieces_are_straight(table2):
-    model = PCSModel(table2, pieces_per_section=5, order=2)
+@pytest.mark.parametrize("order", (2, 4))
+def test_graph_jacobian_is_finite_where_pieces_are_straight(table2, order):
+    model = PCSModel(table2, pieces_per_section=5, order=order)
     q, w, p = model.encode(cc.Actuation((0.2, 0.2, 0.2), (0.12, 0.07, 0.06)))
     jac = np.asarray(model.shooting_jacobian_function(np.zeros(model.n_unknowns), q, w, p))
     assert np.all(np.isfinite(jac))
@@ -138,7 +139,7 @@ def test_graph_jacobian_is_finite_where_pieces_are_straight(table2):
 
 
 # --- closed forms ------------------------------------------------------------------------
-@pytest.mark.parametrize("order", (1, 2))
+@pytest.mark.parametrize("order", (1, 2, 4))
 @pytest.mark.parametrize("formulation", ("shooting", "paper"))
 @pytest.mark.parametrize(
     "alpha, beta", [(0.0, (0.12, 0.07, 0.06)), (1.3, (0.15, 0.06, 0.05)), (-2.0, (0.05, 0.05, 0.05))]
