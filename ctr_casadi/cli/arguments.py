@@ -16,6 +16,7 @@ from ..description.loads import DEFAULT_GRAVITY, Loads
 from ..models.cosserat import CosseratModel
 from ..models.pcc import PCCModel
 from ..models.pcs import PCSModel
+from ..models.pcs_pieces import ORDERS
 
 ROBOTS = {"table2": presets.table2, "table5": presets.table5}
 MODELS = ("cosserat", "pcs", "pcc")
@@ -91,7 +92,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model", choices=MODELS, default="cosserat", help="shape model (default cosserat)")
     parser.add_argument("--steps", type=int, default=40, help="Cosserat RK4 steps per segment (default 40)")
     parser.add_argument("--pieces", type=int, default=5, help="PCS pieces per section (default 5)")
-    parser.add_argument("--order", type=int, default=2, choices=(1, 2), help="PCS order (1 = the paper's)")
+    parser.add_argument("--order", type=int, default=2, choices=ORDERS,
+                        help="PCS order: 1 = the paper's, 2 = midpoint strain (default), 4 = Gauss-point strains")
 
 
 def make_model(args, robot):

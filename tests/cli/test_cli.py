@@ -21,6 +21,12 @@ def test_solve_json(capsys):
     assert out["converged"] is True and len(out["tip_position"]) == 3
 
 
+def test_solve_json_pcs_order4(capsys):
+    assert main(SOLVE + TABLE3 + ["--json", "--model", "pcs", "--order", "4", "--pieces", "3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["model"] == "pcs" and out["converged"] is True
+
+
 def test_entry_point_runs_as_a_program():
     result = subprocess.run(
         [sys.executable, "-m", "ctr_casadi.cli"] + SOLVE + ["--json", "--steps", "10"],
