@@ -66,9 +66,12 @@ def skipping_empty_segments(section: ca.Function, step: ca.Function) -> ca.Funct
     the skipped steps would give, and the first-order term makes the derivatives those of the
     skipped steps too: the identity in y (Newton's Jacobian), F in the node lengths (a slot
     moved off s = 0, coinciding tube tips pulled apart), zero in the rest. Evaluating F costs
-    about one ODE right-hand side instead of the segment's steps. CasADi generates ``if/else``
-    C for the switch, evaluates one branch in its virtual machine, and differentiates the switch
-    as a switch of the branches' derivatives (``Function.if_else``)."""
+    about one ODE right-hand side instead of the segment's steps. (The PCS paper formulation's
+    pieces recompute the moment from the fed-back corners rather than carry it: there skipped
+    nodes carry the incoming moment, which equals the recomputed one at a solution; no residual
+    reads it.) CasADi generates ``if/else`` C for the switch, evaluates one branch in its virtual
+    machine, and differentiates the switch as a switch of the branches' derivatives
+    (``Function.if_else``)."""
     args = [ca.MX.sym(section.name_in(k), section.sparsity_in(k)) for k in range(section.n_in())]
     at = step.index_in("h")
     rate = rate_at_zero_length(step)(*[args[0]] + [v[:, 0] for k, v in enumerate(args[1:], 1) if k != at])

@@ -234,7 +234,8 @@ class PCSModel(ShapeModel):
         arguments = []
         for j in range(seg_par.shape[1]):
             cols = slice(j * N, (j + 1) * N)
-            arguments.append([seg_par[:, j], seg_len[j] / N, piece_forces[:, cols]] + ([about[:, cols]] if fed_back else []))
+            fed_back_moments = [about[:, cols]] if fed_back else []
+            arguments.append([seg_par[:, j], seg_len[j] / N, piece_forces[:, cols], *fed_back_moments])
         states_out, y, (angles,) = self._chain_segments(self._piece_function(fed_back), N, y, seg_len, arguments,
                                                         self.name + "_section")
         corners_out = states_out[states.position, 1:]

@@ -2,6 +2,7 @@
 arc polynomials and exponentials, zero-length pieces and segments, and the piece-angle guard."""
 
 import math
+from collections import Counter
 from fractions import Fraction
 
 import casadi as ca
@@ -16,7 +17,7 @@ from ctr_casadi.models.physics import (PHI_MAX, cosc_of_square, rotation_exp, se
                                        sinc_of_square)
 
 from ..conftest import ROUND_OFF, SAME_ROOT
-from ..references import matrix_exponential, skew, tubes_at
+from ..references import matrix_exponential, skew, transition_points, tubes_at
 from .test_pcs import SPREAD_LOADS, accuracy_configurations, reference_set, shooting_guess_from_cosserat  # noqa: F401
 
 _MODELS = {}
@@ -215,13 +216,16 @@ def test_skipping_empty_segments_keeps_values_and_derivatives(table2, demo_actua
     evaluating = _PCSWithoutSkipping(table2, pieces_per_section=5, order=4)
     solution = skipping.solve(demo_actuation, table3_loads)
     q, w, p = skipping.encode(demo_actuation, table3_loads)
+    checked = []
     for model in (skipping, evaluating):
         out = model.graph.call({"z": solution.unknowns, "q": q, "w": w, "p": p})
         f = model.residual_function
         z_, q_, w_, p_ = (ca.MX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(4))
-        jacobian = ca.Function("j", [z_, q_, w_, p_], [ca.jacobian(f(z_, q_, w_, p_), ca.vertcat(z_, q_, w_, p_))])
-        model.checked = (np.asarray(out["states"]), np.asarray(out["residual"]), np.asarray(jacobian(solution.unknowns, q, w, p)))
-    for mine, theirs in zip(skipping.checked, evaluating.checked):
+        every_input = ca.vertcat(z_, q_, w_, p_)
+        jacobian = ca.Function("j", [z_, q_, w_, p_], [ca.jacobian(f(z_, q_, w_, p_), every_input)])
+        checked.append([np.asarray(out["states"]), np.asarray(out["residual"]),
+                        np.asarray(jacobian(solution.unknowns, q, w, p))])
+    for mine, theirs in zip(*checked):
         assert np.all(np.isfinite(mine))
         np.testing.assert_allclose(mine, theirs, rtol=0, atol=ROUND_OFF * max(1.0, np.abs(theirs).max()))
 
@@ -258,15 +262,35 @@ def test_piece_angle_is_the_largest_arc_angle_of_the_chain(table2, demo_actuatio
     model = PCCModel(table2, pieces_per_section=pieces)
     solution = model.solve(demo_actuation)
     ei = np.array([t.bending_stiffness for t in table2.tubes])
-    points = np.unique(np.concatenate([[0.0], demo_actuation.tip_arc_lengths(table2),
-                                       [max(t.straight_length - b, 0.0) for t, b in zip(table2.tubes, demo_actuation.beta)]]))
+    alpha = np.asarray(demo_actuation.alpha)
+    points = transition_points(table2, demo_actuation)
     expected = 0.0
     for a, b in zip(points[:-1], points[1:]):
         present, curved = tubes_at(table2, demo_actuation, 0.5 * (a + b))
         kappa = np.array([t.precurvature for t in table2.tubes]) * curved * present
-        u = np.array([np.sum(ei * kappa * -np.sin(demo_actuation.alpha)), np.sum(ei * kappa * np.cos(demo_actuation.alpha))])
-        expected = max(expected, np.linalg.norm(u) / np.sum(ei * present) * (b - a) / pieces)
+        u = np.array([np.sum(ei * kappa * -np.sin(alpha)), np.sum(ei * kappa * np.cos(alpha))]) / np.sum(ei * present)
+        expected = max(expected, np.linalg.norm(u) * (b - a) / pieces)
     assert solution.extras["max_piece_angle"] == pytest.approx(expected, rel=1e-12)
     assert PIECE_ANGLE_OUTPUT in solution.extras
     with pytest.raises(ValueError, match="no pieces"):
         cc.CosseratModel(table2, steps_per_segment=2).piece_angle_function
+
+
+def _operations(function):
+    names = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
+    return Counter(names.get(function.instruction_id(k)) for k in range(function.n_instructions()))
+
+
+@pytest.mark.parametrize("order", (1, 2, 4))
+def test_pieces_have_no_branch_and_no_sqrt(table2, order):
+    """The lean arcs: no if_else and no sqrt in any piece, and sin and cos only of the tubes'
+    angles, once per tube and strain evaluation (orders 1 and 4 once, order 2 twice)."""
+    operations = _operations(_model(table2, 2, order)._piece_function(False))
+    assert operations["if_else_zero"] == 0 and operations["sqrt"] == 0
+    assert operations["sin"] == operations["cos"] == table2.n_tubes * (2 if order == 2 else 1)
+
+
+def test_pcc_piece_has_no_branch_and_no_sqrt(table2):
+    operations = _operations(PCCModel(table2, pieces_per_section=2)._piece_function())
+    assert operations["if_else_zero"] == 0 and operations["sqrt"] == 0
+    assert operations["sin"] == operations["cos"] == table2.n_tubes
