@@ -122,12 +122,14 @@ def _compile_harness(build_dir: Path) -> Path:
     return executable
 
 
-def _run_harness(harness: Path, generated, role: str, records, mode: str, repeats: int, n_out: int):
+def _run_harness(harness: Path, generated, role: str, records, mode: str, repeats: int, n_out: int,
+                 clock: str = "wall"):
     with tempfile.TemporaryDirectory() as tmp:
         source, target = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
         np.concatenate([[len(records)], np.concatenate(records)]).astype(np.float64).tofile(source)
         done = subprocess.run(
-            [str(harness), str(generated.library), generated.function_names[role], mode, str(source), str(target), str(repeats)],
+            [str(harness), str(generated.library), generated.function_names[role], mode, str(source), str(target),
+             str(repeats), clock],
             capture_output=True, text=True, check=True,
         )
         outputs = np.fromfile(target, dtype=np.float64).reshape(len(records), n_out)

@@ -1,7 +1,7 @@
 /* Pure C timing harness for a function of a ctr_casadi generated library (used by
  * `python -m ctr_casadi.bench`).
  *
- *   bench_harness LIB.so FUNCTION MODE INPUT.bin OUTPUT.bin REPEATS
+ *   bench_harness LIB.so FUNCTION MODE INPUT.bin OUTPUT.bin REPEATS [wall|cpu]
  *
  * INPUT.bin: doubles; the first is the number of records S, then S records, each the
  * concatenation of all inputs of FUNCTION (nonzeros, CasADi order). MODE:
@@ -14,7 +14,9 @@
  *         from record 1 on (record 0 gives the starting z0 and J0, e.g. zeros);
  *   carry2 the same, but z0 is extrapolated linearly from the two previous calls,
  *         z0 = 2 z_{k-1} - z_{k-2} (from record 2 on; record 1 uses z_0).
- * The path is run REPEATS times; each call is timed with CLOCK_MONOTONIC. OUTPUT.bin receives
+ * The path is run REPEATS times; each call is timed with CLOCK_MONOTONIC ("wall", the default) or
+ * CLOCK_THREAD_CPUTIME_ID ("cpu": the thread's CPU time, which other processes on shared, loaded
+ * cores inflate less). OUTPUT.bin receives
  * the outputs (all, concatenated) of the last repetition, one record per call. Prints one JSON
  * line: median/mean/min microseconds per call, calls, and how many calls reported converged
  * (last output > 0.5) in the last repetition.
@@ -57,10 +59,12 @@ static int compare(const void *a, const void *b) {
 }
 
 int main(int argc, char **argv) {
-  if (argc != 7) {
-    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed INPUT.bin OUTPUT.bin REPEATS\n", argv[0]);
+  if (argc != 7 && !(argc == 8 && (strcmp(argv[7], "wall") == 0 || strcmp(argv[7], "cpu") == 0))) {
+    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed|carry|carry2 INPUT.bin OUTPUT.bin REPEATS [wall|cpu]\n",
+            argv[0]);
     return 2;
   }
+  clockid_t clock = argc == 8 && strcmp(argv[7], "cpu") == 0 ? CLOCK_THREAD_CPUTIME_ID : CLOCK_MONOTONIC;
   const char *fname = argv[2], *mode = argv[3];
   int warm = strcmp(mode, "warm") == 0, repeats = atoi(argv[6]);
   int carry = strcmp(mode, "carry") == 0 || strcmp(mode, "carry2") == 0, extrapolate = strcmp(mode, "carry2") == 0;
@@ -122,9 +126,9 @@ int main(int argc, char **argv) {
       }
       for (casadi_int i = 0; i < n_out; ++i) res[i] = out + out_off[i];
       struct timespec t0, t1;
-      clock_gettime(CLOCK_MONOTONIC, &t0);
+      clock_gettime(clock, &t0);
       int status = eval(arg, res, iw, w, mem);
-      clock_gettime(CLOCK_MONOTONIC, &t1);
+      clock_gettime(clock, &t1);
       if (status) { fprintf(stderr, "evaluation failed at record %ld\n", k); return 2; }
       times[rep * S + k] = (t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3;
       if (out[out_size - 1] > 0.5) ++converged;
