@@ -1,5 +1,6 @@
 """The pure C timing harness (``examples/c/bench_harness.c``): dlopen a generated library, call one
-function over records of its inputs, time every call with CLOCK_MONOTONIC."""
+function over records of its inputs, time every call (wall clock or
+the thread's CPU time)."""
 
 from __future__ import annotations
 
@@ -30,20 +31,30 @@ def records(generated: GeneratedModel, role: str, rows: list[dict]) -> list[np.n
     return [np.concatenate([np.ravel(row[name], order="F") for name in names]) for row in rows]
 
 
-def run_harness(harness: Path, generated: GeneratedModel, role: str, inputs: list[np.ndarray], mode: str,
-                repeats: int) -> tuple[dict, dict]:
-    """Time ``role`` over the records ``inputs`` in ``mode`` (cold, warm, fixed, carry, carry2:
-    see the harness source); returns (stats: median_us, mean_us, min_us, calls, converged,
-    records; outputs of the last repetition by name, one row per record)."""
-    function = generated.compiled(role)
-    sizes = [s.nnz for s in function.sparsity_out]
+def run_raw(harness: Path, library: Path, symbol: str, inputs: list[np.ndarray], mode: str, repeats: int,
+            n_out: int, clock: str = "wall") -> tuple[dict, np.ndarray]:
+    """Time the C function ``symbol`` of ``library`` over the records ``inputs`` in ``mode`` (cold,
+    warm, fixed, carry, carry2: see the harness source) with the ``clock`` (``wall``: CLOCK_MONOTONIC,
+    ``cpu``: the thread's CPU time); returns (stats: median_us, mean_us, min_us, calls, converged,
+    records; the outputs of the last repetition, one row of ``n_out`` values per record)."""
+    if clock not in ("wall", "cpu"):
+        raise ValueError(f"clock must be 'wall' or 'cpu', got {clock!r}")
     with tempfile.TemporaryDirectory() as tmp:
         source, target = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
         np.concatenate([[len(inputs)], np.concatenate(inputs)]).astype(np.float64).tofile(source)
-        done = subprocess.run(
-            [str(harness), str(generated.library), generated.function_names[role], mode, str(source), str(target),
-             str(repeats)], capture_output=True, text=True, check=True)
-        flat = np.fromfile(target, dtype=np.float64).reshape(len(inputs), sum(sizes))
+        done = subprocess.run([str(harness), str(library), symbol, mode, str(source), str(target), str(repeats), clock],
+                              capture_output=True, text=True, check=True)
+        flat = np.fromfile(target, dtype=np.float64).reshape(len(inputs), n_out)
+    return json.loads(done.stdout), flat
+
+
+def run_harness(harness: Path, generated: GeneratedModel, role: str, inputs: list[np.ndarray], mode: str,
+                repeats: int, clock: str = "wall") -> tuple[dict, dict]:
+    """``run_raw`` of the library's ``role``; the outputs by name."""
+    function = generated.compiled(role)
+    sizes = [s.nnz for s in function.sparsity_out]
+    stats, flat = run_raw(harness, generated.library, generated.function_names[role], inputs, mode, repeats,
+                          sum(sizes), clock)
     offsets = np.cumsum([0] + sizes)
     outputs = {name: flat[:, offsets[k]:offsets[k + 1]] for k, name in enumerate(function.name_out)}
-    return json.loads(done.stdout), outputs
+    return stats, outputs

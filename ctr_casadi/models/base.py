@@ -24,6 +24,7 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, stability_margin
+from .physics import PHI_MAX
 from .sampling import sample_between_nodes
 from .solution import Solution
 
@@ -32,9 +33,52 @@ from .solution import Solution
 MAX_NODES_PER_SEGMENT = 10_000
 
 
+#: Graph output of the models made of exact exponentials (PCS, PCC): the largest phi^2 [rad^2]
+#: of any exponential any piece evaluated; its coefficients are valid up to ``physics.PHI_MAX``.
+PIECE_ANGLE_OUTPUT = "piece_angle_squared"
+
+
 def check_nodes_per_segment(name: str, value) -> int:
     """Validate a steps/pieces-per-segment count: an integer in [1, MAX_NODES_PER_SEGMENT]."""
     return integer(name, value, 1, MAX_NODES_PER_SEGMENT)
+
+
+def rate_at_zero_length(step: ca.Function) -> ca.Function:
+    """d step / dh at h = 0 of a node step ``step(y, ..., h, ...) -> (y_next, ...)`` (its input
+    named "h"), as an SX Function of the other inputs: the ODE right-hand side at y, for every
+    consistent scheme. Substituting h = 0 folds the derivative down to about one right-hand side."""
+    inputs = [ca.SX.sym(step.name_in(k), step.sparsity_in(k)) for k in range(step.n_in())]
+    at = step.index_in("h")
+    rate = ca.substitute(ca.jacobian(step.call(inputs)[0], inputs[at]), inputs[at], ca.SX(0))
+    kept = [k for k in range(step.n_in()) if k != at]
+    return ca.Function(step.name() + "_rate", [inputs[k] for k in kept], [rate], [step.name_in(k) for k in kept],
+                       ["rate"], {"cse": True})
+
+
+def skipping_empty_segments(section: ca.Function, step: ca.Function) -> ca.Function:
+    """``section(y, *args) -> (states, *others)`` (``step`` mapped over the nodes of one segment,
+    a mapaccum) as a short-circuiting switch ``(empty, y, *args)``: if ``empty`` is nonzero the
+    section is not evaluated, and node k of the segment is y + (h_1 + ... + h_k) F, with F =
+    ``rate_at_zero_length(step)`` at y (the other outputs are zeros).
+
+    Unused point-force slots (a zero force at s = 0) and curvature starts inside the actuation
+    unit give segments of length exactly 0: there every h_k is 0, so the nodes equal y exactly, as
+    the skipped steps would give, and the first-order term makes the derivatives those of the
+    skipped steps too: the identity in y (Newton's Jacobian), F in the node lengths (a slot
+    moved off s = 0, coinciding tube tips pulled apart), zero in the rest. Evaluating F costs
+    about one ODE right-hand side instead of the segment's steps. (The PCS paper formulation's
+    pieces recompute the moment from the fed-back corners rather than carry it: there skipped
+    nodes carry the incoming moment, which equals the recomputed one at a solution; no residual
+    reads it.) CasADi generates ``if/else`` C for the switch, evaluates one branch in its virtual
+    machine, and differentiates the switch as a switch of the branches' derivatives
+    (``Function.if_else``)."""
+    args = [ca.MX.sym(section.name_in(k), section.sparsity_in(k)) for k in range(section.n_in())]
+    at = step.index_in("h")
+    rate = rate_at_zero_length(step)(*[args[0]] + [v[:, 0] for k, v in enumerate(args[1:], 1) if k != at])
+    outputs = [ca.repmat(args[0], 1, section.size2_out(0)) + rate @ ca.cumsum(args[at], 1)]
+    outputs += [ca.MX.zeros(section.size1_out(k), section.size2_out(k)) for k in range(1, section.n_out())]
+    empty = ca.Function(section.name() + "_empty", args, outputs, section.name_in(), section.name_out())
+    return ca.Function.if_else(section.name() + "_or_empty", empty, section)
 
 
 class ShapeModel:
@@ -43,6 +87,10 @@ class ShapeModel:
     state matrix and p."""
 
     name = "model"
+    #: Zero-length segments skip their pieces or RK4 steps (``skipping_empty_segments``), so that
+    #: unused point-force slots cost nothing. False only to measure what they cost (the benchmark's
+    #: before/after rows, ``ctr_casadi.bench.error_cost``); set it on a subclass, before the graph is built.
+    skip_empty_segments = True
     #: Backbone points per node interval in a Solution (``models.sampling``); the node spacing of
     #: a model decides how many a smooth drawing needs.
     default_samples_per_piece = 1
@@ -106,6 +154,40 @@ class ShapeModel:
             names.append(key)
             outputs.append(value)
         return ca.Function(self.name, [z, q, w, p], outputs, ["z", "q", "w", "p"], names)
+
+    def _chain_segments(self, step: ca.Function, nodes: int, y, lengths, segment_arguments, name: str):
+        """Run ``step`` (one node: (y, *args) -> (y_next, *others)) over ``nodes`` nodes per segment
+        (a mapaccum named ``name``), segment after segment from the base state ``y``, with
+        ``segment_arguments[j]`` the other inputs of segment j and ``lengths[j]`` its length (a
+        segment of length 0 is skipped, ``skipping_empty_segments``). Returns (the state matrix,
+        base state first; the tip state; each other output concatenated over the segments)."""
+        section = step.mapaccum(name, nodes)
+        switch = skipping_empty_segments(section, step) if self.skip_empty_segments else None
+        columns, others = [y], [[] for _ in range(section.n_out() - 1)]
+        for j, args in enumerate(segment_arguments):
+            out = switch(lengths[j] == 0, y, *args) if switch is not None else section(y, *args)
+            out = out if isinstance(out, (list, tuple)) else [out]
+            columns.append(out[0])
+            for k, value in enumerate(out[1:]):
+                others[k].append(value)
+            y = out[0][:, -1]
+        return ca.horzcat(*columns), y, [ca.horzcat(*values) for values in others]
+
+    @property
+    def piece_angle_function(self) -> ca.Function:
+        """(z, q, w, p) -> (piece_angle_ratio, piece_angle_ok): the largest bending angle of any
+        exponential of any piece over ``physics.PHI_MAX``, and 1 if it is <= 1 (the polynomial
+        arc coefficients were valid on every piece), else 0. A status to report: nothing is
+        clamped. Only models made of exact exponentials (PCS, PCC) have it."""
+        if PIECE_ANGLE_OUTPUT not in self.graph.name_out():
+            raise ValueError(f"the {self.name} model has no pieces with a bounded angle")
+        if not hasattr(self, "_piece_angle_function"):
+            z, q, w, p = (ca.MX.sym(self.graph.name_in(k), self.graph.sparsity_in(k)) for k in range(4))
+            phi2 = self.graph.call({"z": z, "q": q, "w": w, "p": p})[PIECE_ANGLE_OUTPUT]
+            self._piece_angle_function = ca.Function(
+                self.name + "_piece_angle", [z, q, w, p], [ca.sqrt(phi2) / PHI_MAX, phi2 <= PHI_MAX**2],
+                ["z", "q", "w", "p"], ["piece_angle_ratio", "piece_angle_ok"])
+        return self._piece_angle_function
 
     def _build_graph(self) -> ca.Function:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -296,6 +378,9 @@ class ShapeModel:
             for key, value in outputs.items()
             if key not in ("residual", "tip_position", "tip_rotation", "states") and key not in skip
         }
+        if PIECE_ANGLE_OUTPUT in extras:
+            # [rad]; compare with physics.PHI_MAX (the graph keeps phi^2: sqrt has no derivative at 0)
+            extras["max_piece_angle"] = float(np.sqrt(extras[PIECE_ANGLE_OUTPUT].item()))
         return Solution(
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),
