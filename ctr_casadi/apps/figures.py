@@ -8,7 +8,9 @@ backend switch), so they render on a headless machine and leave the caller's pyp
   (2-D projection) whose radius is its tip error, as in the paper's Figs. 7, 8 and 14;
 - ``plot_tip_trajectory``: the tip along a followed path, snaps marked;
 - ``plot_path_statistics``: Newton iterations, residual, solve time and stability margin per step;
-- ``plot_path_overview``: the three above in one figure (the CLI's ``--plot``).
+- ``plot_path_overview``: the three above in one figure (the CLI's ``--plot``);
+- ``plot_point_cloud``: three projections of many tip positions coloured by a quantity (a
+  workspace).
 """
 
 from __future__ import annotations
@@ -323,4 +325,38 @@ def plot_path_overview(result, robot: Robot | None = None, title: str | None = N
     plot_path_statistics(result, axes=axes)
     if title:
         fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def plot_point_cloud(points: np.ndarray, values: np.ndarray, value_label: str, *, title: str | None = None,
+                     max_points: int = 200_000, seed: int = 0) -> Figure:
+    """The x-z, y-z and x-y projections of ``points`` (K, 3) [m], each point coloured by
+    ``values`` (K,) with one shared colour bar labelled ``value_label``. At most ``max_points``
+    (a random subset, same for every panel) are drawn, larger values on top so that the extreme
+    of the quantity is visible where points overlap."""
+    points, values = np.asarray(points, dtype=float), np.asarray(values, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise ValueError(f"points must have shape (K, 3), got {points.shape}")
+    if values.shape != (len(points),):
+        raise ValueError(f"values must have shape ({len(points)},), got {values.shape}")
+    if len(points) == 0 or not (np.isfinite(points).all() and np.isfinite(values).all()):
+        raise ValueError("points and values must be non-empty and finite")
+    rng = np.random.default_rng(seed)
+    shown = rng.permutation(len(points))[:max_points]
+    shown = shown[np.argsort(values[shown], kind="stable")]
+    xyz, c = points[shown] * _MM, values[shown]
+    fig = new_figure(13.0, 4.6)
+    axes = fig.subplots(1, 3)
+    size = float(np.clip(2e4 / len(shown), 0.5, 12.0))  # fewer points, bigger dots
+    for ax, (i, j) in zip(axes, ((0, 2), (1, 2), (0, 1))):
+        cloud = ax.scatter(xyz[:, i], xyz[:, j], c=c, s=size, cmap="viridis", vmin=c.min(), vmax=c.max(),
+                           linewidths=0, rasterized=True)
+        ax.set_xlabel("xyz"[i] + " [mm]")
+        ax.set_ylabel("xyz"[j] + " [mm]")
+        ax.set_title(f"{'xyz'[i]}-{'xyz'[j]} projection")
+        ax.set_aspect("equal", adjustable="datalim")
+        tidy_ticks(ax)
+    fig.colorbar(cloud, ax=list(axes), shrink=0.85, label=value_label)
+    shown_note = f" ({len(shown)} drawn)" if len(shown) < len(points) else ""
+    fig.suptitle(wrap_title((title or f"{len(points)} points") + shown_note))
     return fig

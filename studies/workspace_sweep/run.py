@@ -25,6 +25,7 @@ from dataclasses import replace
 import numpy as np
 
 import ctr_casadi as cc
+from ctr_casadi.apps.figures import plot_point_cloud, save_figure
 from ctr_casadi.models.pcs import PCSModel
 from studies.common import environment_note, parse_arguments, random_table2_actuations, write_table
 from studies.design_optimization.problem import DesignProblem, optimize_from
@@ -125,25 +126,12 @@ def workspace_summary(result, info: dict, sampling_time: float, tip_load: float)
     return row
 
 
-def plot_workspace(tips: np.ndarray, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rng = np.random.default_rng(0)
-    shown = tips[rng.permutation(len(tips))[:200000]] * 1e3
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
-    for ax, (i, j, name) in zip(axes, ((0, 2, "x-z"), (1, 2, "y-z"), (0, 1, "x-y"))):
-        ax.scatter(shown[:, i], shown[:, j], s=0.2, alpha=0.15, color="C0", rasterized=True)
-        ax.set_xlabel("xyz"[i] + " [mm]")
-        ax.set_ylabel("xyz"[j] + " [mm]")
-        ax.set_title(f"workspace, {name} projection")
-        ax.set_aspect("equal")
-    fig.suptitle(f"Table 2 robot: {len(tips)} converged tips (PCS, vector batch)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+def plot_workspace(tips: np.ndarray, insertion: np.ndarray, path) -> None:
+    """The converged tips in three projections, coloured by the innermost tube's tip arc length
+    l_1 = L_1 - beta_1 (how far the robot is inserted)."""
+    fig = plot_point_cloud(tips, insertion * 1e3, "innermost tip arc length l1 [mm]",
+                           title=f"Table 2 robot: {len(tips)} converged tips (PCS, vector batch)")
+    save_figure(fig, path, dpi=110)
 
 
 def log_rerun(tips: np.ndarray, path, example: cc.Solution | None) -> None:
@@ -235,7 +223,9 @@ def main(argv=None) -> dict:
         info["check"] = check_one_by_one(solver, Q, result, check, args.seed, args.tip_load)
     good = result.tip_position[result.converged]
     np.save(args.output / "workspace_tips.npy", good)
-    plot_workspace(good, args.output / "workspace.png")
+    robot = cc.presets.table2()
+    insertion = (robot.tubes[0].length - Q[:, robot.n_tubes])[result.converged]
+    plot_workspace(good, insertion, args.output / "workspace.png")
     model = solver if isinstance(solver, PCSModel) else solver.model
     example = model.solve(cc.Actuation.from_q(Q[0]), workspace_loads(args.tip_load))
     log_rerun(good, args.output / "workspace.rrd", example)

@@ -186,3 +186,29 @@ def test_backbones_are_drawn_smooth_inside_each_arc(table5):
     np.testing.assert_allclose(coarse.arc_length, fine.arc_length, atol=1e-15)
     np.testing.assert_allclose(coarse.backbone, fine.backbone, atol=1e-12)
     assert np.all(np.diff(coarse.arc_length) > 0)  # no zero-length sections from the unused slots
+
+
+def test_point_cloud_is_coloured_by_the_quantity_with_one_colour_bar(tmp_path):
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(500, 3)) * 0.01
+    values = points[:, 2] * 1e3  # depth in mm
+    fig = figures.plot_point_cloud(points, values, "depth [mm]", title="cloud")
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 3 and len(fig.axes) == 4  # three projections, one shared colour bar
+    for ax in panels:
+        cloud = ax.collections[0]
+        drawn = cloud.get_array()
+        assert len(drawn) == 500 and np.all(np.diff(drawn) >= 0)  # largest values drawn last, on top
+        assert cloud.get_clim() == (values.min(), values.max())
+    assert fig.axes[3].get_ylabel() == "depth [mm]"
+    assert_png(figures.save_figure(fig, tmp_path / "cloud.png"))
+
+
+@pytest.mark.parametrize("points, values, field", [
+    (np.zeros((4, 2)), np.zeros(4), "points"),
+    (np.zeros((4, 3)), np.zeros(3), "values"),
+    (np.full((4, 3), np.nan), np.zeros(4), "finite"),
+])
+def test_point_cloud_rejects_bad_inputs(points, values, field):
+    with pytest.raises(ValueError, match=field):
+        figures.plot_point_cloud(points, values, "v")
