@@ -9,9 +9,17 @@ relatively).
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
-import ctr_casadi as cc
+# The suite runs model.solve in CasADi's VM unless told otherwise: a compiled backend builds a
+# library per model (10-70 s each). tests/codegen/test_backend.py tests the compiled path on one
+# small model; CTR_CASADI_BACKEND=auto python -m pytest runs everything compiled. Set before
+# ctr_casadi is imported (the backend reads it on first use).
+os.environ.setdefault("CTR_CASADI_BACKEND", "vm")
+
+import ctr_casadi as cc  # noqa: E402
 
 # --- tolerances ------------------------------------------------------------------------------
 #: Round-off: one quantity computed by two sequences of floating-point operations (a CasADi graph

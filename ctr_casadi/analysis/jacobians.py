@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..description.robot import Robot
+from ..models import backends
 from ..models.base import ShapeModel
 from ..models.solution import Solution
 
@@ -88,7 +89,8 @@ def tip_jacobian_function(model: ShapeModel, derivative_directions: int = 2) -> 
 def tip_jacobians(model: ShapeModel, solution: Solution, robot: Robot | None = None):
     """Exact (jacobian_actuation 6x2n, compliance 6x6) at a converged ``solution`` of ``model``.
 
-    Also stores them in ``solution.jacobian_actuation`` and ``solution.compliance``.
+    Also stores them in ``solution.jacobian_actuation`` and ``solution.compliance``. Evaluated in
+    the model's compiled library if a backend serves it (``models.backends``), else in the VM.
     """
     if not isinstance(solution, Solution):
         raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
@@ -96,6 +98,9 @@ def tip_jacobians(model: ShapeModel, solution: Solution, robot: Robot | None = N
         raise ValueError("solution must be converged: implicit-function derivatives need a root")
     if solution.actuation is None:
         raise ValueError("solution.actuation must be set (solutions from model.solve carry it)")
+    compiled = backends.compiled_tip_jacobians(model, solution, robot)
+    if compiled is not None:
+        return compiled
     q, w, p = model.encode(solution.actuation, solution.loads, robot)
     z = model._check_guess(solution.unknowns)
     jac, comp = (np.asarray(v) for v in tip_jacobian_function(model)(q, w, p, z))

@@ -27,7 +27,9 @@ controller header (``header``, from ``templates/``) are compiled with the system
 The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``solve``,
 ``warm_step``, ``batch_chain``, ``roles`` (which Functions go into a library), ``header``,
 ``build``, ``ctypes_api`` (``CompiledFunction``, ``Workspace``, ``Sparsity``), ``stepper``
-(``WarmStepper``), ``runtime`` (``GeneratedModel``), ``functions`` (``compile_functions``).
+(``WarmStepper``), ``runtime`` (``GeneratedModel``), ``functions`` (``compile_functions``),
+``backend`` (the compiled backend of ``model.solve``, ``follow_path``, ``tip_jacobians``:
+registered with ``models.backends`` on import; ``CTR_CASADI_BACKEND`` = auto / c / vm).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from __future__ import annotations
 from dataclasses import fields, replace
 
 from ..models.base import ShapeModel
+from . import backend
 from .build import build_hash, build_library
 from .functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 from .header import controller_header
@@ -57,12 +60,13 @@ def _settings_with(settings: CodegenSettings | None, overrides: dict) -> Codegen
 
 
 def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings: CodegenSettings | None = None,
-             **overrides) -> GeneratedModel:
+             announce=None, **overrides) -> GeneratedModel:
     """Generate, compile (or reuse) the C library of ``model``'s solve; returns a ``GeneratedModel``.
 
     ``out_dir`` defaults to ``default_build_dir()``; each build lives in ``out_dir/<name>_<hash>/``.
     ``name`` (a C identifier) prefixes every C symbol; default ``ctr_<model.name>`` (+ ``_spec``).
     Keyword ``overrides`` replace fields of ``settings`` (e.g. ``tolerance=1e-10, specialize=True``).
+    ``announce(folder)`` is called before a library is built (not when the cache has it).
     """
     if not isinstance(model, ShapeModel):
         raise ValueError(f"model must be a ctr_casadi ShapeModel, got {type(model).__name__}")
@@ -81,7 +85,7 @@ def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings:
                                settings)
     info = {"settings": dict(settings.__dict__), "functions": function_names}
     build = build_library(default_build_dir() if out_dir is None else out_dir, name, digest,
-                          list(functions.values()), header, compiler, cflags, info)
+                          list(functions.values()), header, compiler, cflags, info, announce)
     return GeneratedModel.from_build(model, build, settings, function_names)
 
 
@@ -99,7 +103,10 @@ def with_batch_chain(generated: GeneratedModel) -> GeneratedModel:
     return chained
 
 
-__all__ = ["BATCH_CHAIN_OUTPUTS", "CodegenSettings", "CompiledFunction", "CompiledFunctions", "FunctionBuildSettings", "GeneratedModel", "Sparsity", "TipSolve",
+#: The compiled backend of ``model.solve`` (``backend``), registered with ``models.backends``.
+COMPILED_BACKEND = backend.register(generate)
+
+__all__ = ["BATCH_CHAIN_OUTPUTS", "COMPILED_BACKEND", "CodegenSettings", "CompiledFunction", "CompiledFunctions", "FunctionBuildSettings", "GeneratedModel", "Sparsity", "TipSolve",
            "WARM_STEP_OUTPUTS", "WarmStep", "WarmStepper", "Workspace", "batch_chain_function", "build_hash", "compile_functions",
            "default_build_dir", "generate", "generated_function_roles", "generated_functions", "rootfinder",
            "solve_functions", "warm_step_function", "with_batch_chain"]

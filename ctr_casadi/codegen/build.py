@@ -163,14 +163,17 @@ def publish(staging: Path, final: Path, name: str, info: dict) -> Build:
 
 
 def build_library(out_dir: Path, name: str, digest: str, functions: list[ca.Function], controller_header: str | None,
-                  compiler: str, cflags: tuple[str, ...], info: dict) -> Build:
+                  compiler: str, cflags: tuple[str, ...], info: dict, announce=None) -> Build:
     """The published build ``out_dir/<name>_<digest>``: found, or generated, compiled and
     published (module docstring). ``info`` goes into ``build.json`` with the timings and sizes;
-    ``controller_header`` None: no ``<name>_controller.h``."""
+    ``controller_header`` None: no ``<name>_controller.h``; ``announce(folder)``, if given, is
+    called before a build starts (not when one is found)."""
     final = Path(out_dir) / f"{name}_{digest}"
     found = read_build(final, name)
     if found is not None:
         return found
+    if announce is not None:
+        announce(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     staging = _unique_sibling(final, "tmp")
     staging.mkdir()

@@ -1,5 +1,5 @@
-"""What goes into a library: role ("solve", "solve_tip", "graph", ["jacobians"], ["warm_step"],
-["batch_chain"]) -> the CasADi Function of that role, before the library prefix names it in C.
+"""What goes into a library: role ("solve", "solve_tip", "graph", "shooting_jacobian", ["jacobians"],
+["warm_step"], ["batch_chain"]) -> the CasADi Function of that role, before the library prefix names it in C.
 
 A new generated function gets a role here, a template block ``templates/<role>.h`` if
 controllers call it (``header.py``), and nothing else: ``generate`` builds, hashes and compiles
@@ -15,12 +15,13 @@ from ..analysis.jacobians import tip_jacobian_function
 from ..models.base import ShapeModel
 from .batch_chain import batch_chain_function
 from .settings import CodegenSettings
-from .solve import design_input, function_prefix, solve_functions
+from .solve import design_input, function_prefix, rootfinder, solve_functions
 from .warm_step import warm_step_function
 
 #: Roles that are for Python callers only: controllers get no workspace for them in the header
-#: (the full solve's state matrix, the model graph, the batch chain's large work memory).
-PYTHON_ONLY_ROLES = ("solve", "graph", "batch_chain")
+#: (the full solve's state matrix, the model graph, the shooting Jacobian the Python backend's
+#: stability check reads, the batch chain's large work memory).
+PYTHON_ONLY_ROLES = ("solve", "graph", "shooting_jacobian", "batch_chain")
 
 
 def specialized_function(function: ca.Function, design: np.ndarray) -> ca.Function:
@@ -45,11 +46,26 @@ def graph_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
                        graph.name_in()[:len(inputs)], graph.name_out())
 
 
+def shooting_jacobian_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """``<model>_shooting_jacobian(z, q, w, [p]) -> jacobian``: d residual / d z (dense), the
+    rootfinder's own Jacobian Function (the same C as the solve's and the warm step's); what
+    ``ShapeModel.stability`` evaluates through the compiled backend (``backend``)."""
+    jacobian_and_residual = rootfinder(model, settings).get_function("jac_g_x")
+    graph = model.graph
+    z, q, w, p = (ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(4))
+    inputs = [z, q, w] + ([] if settings.specialize else [p])
+    jacobian = ca.densify(jacobian_and_residual(z, q, w, design_input(model, settings, p))[0])
+    return ca.Function(function_prefix(model, settings) + "_shooting_jacobian", inputs, [jacobian],
+                       graph.name_in()[:len(inputs)], ["jacobian"])
+
+
 def generated_function_roles(model: ShapeModel, settings: CodegenSettings) -> dict[str, ca.Function]:
-    """Role ("solve", "solve_tip", "graph", ["jacobians"], ["warm_step"], ["batch_chain"]) ->
-    Function of the library."""
+    """Role ("solve", "solve_tip", "graph", ["shooting_jacobian"], ["jacobians"], ["warm_step"],
+    ["batch_chain"]) -> Function of the library ("shooting_jacobian" if the model has unknowns)."""
     solves = solve_functions(model, settings)
     functions = {"solve": solves["solve"], "solve_tip": solves["solve_tip"], "graph": graph_function(model, settings)}
+    if model.n_unknowns:
+        functions["shooting_jacobian"] = shooting_jacobian_function(model, settings)
     if settings.with_jacobians:
         jacobians = tip_jacobian_function(model, settings.tip_jacobian_directions)
         if settings.specialize:

@@ -24,6 +24,7 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, stability_margin
+from . import backends
 from .physics import PHI_MAX
 from .sampling import sample_between_nodes
 from .solution import Solution
@@ -240,7 +241,7 @@ class ShapeModel:
         if not isinstance(solution, Solution):
             raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
         q, w, p = self.encode(solution.actuation, solution.loads, robot)
-        jac = np.asarray(self.shooting_jacobian_function(solution.unknowns, q, w, p), dtype=float)
+        jac = backends.shooting_jacobian(self, solution.unknowns, q, w, p)  # compiled, or the VM
         return stability_margin(jac), det_sign(jac)
 
     def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:
@@ -325,7 +326,11 @@ class ShapeModel:
 
     # --- solve ----------------------------------------------------------------------------
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
-        """Solve the shape for one actuation and load (``robot`` overrides the design)."""
+        """Solve the shape for one actuation and load (``robot`` overrides the design): in the
+        model's compiled library if a backend serves it (``models.backends``), else as below."""
+        compiled = backends.compiled_solve(self, actuation, loads, guess, robot)
+        if compiled is not None:
+            return compiled
         q, w, p = self.encode(actuation, loads, robot)
         cold = self.default_guess(q, w, p)
         z0 = cold if guess is None else self._check_guess(guess)

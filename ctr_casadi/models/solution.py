@@ -3,7 +3,8 @@ type with its state arrays unpacked from the state matrix only when first read."
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
+from dataclasses import fields as dataclass_fields
 from typing import Callable
 
 import numpy as np
@@ -135,6 +136,27 @@ class LazySolution(Solution):
         solution.__dict__["_states"] = states
         solution.__dict__["_unpack"] = unpack
         return solution
+
+    @classmethod
+    def maker(cls, unpack: Callable[[np.ndarray], dict], **fields) -> Callable[..., "LazySolution"]:
+        """``make(states, **values)``: a ``deferred(states, unpack, **fields, **values)`` for hot
+        loops (a warm step per call), without the dataclass ``__init__``: one copy of a prototype's
+        fields (made here by ``deferred``, so every field and default is the class's own), the
+        ``values`` over them, and fresh ``default_factory`` fields (``extras``) per solution."""
+        base = {k: v for k, v in cls.deferred(None, unpack, **fields).__dict__.items() if k != "_lazy"}
+        factories = [(f.name, f.default_factory) for f in dataclass_fields(cls) if f.default_factory is not MISSING]
+
+        def make(states, **values) -> "LazySolution":
+            solution = cls.__new__(cls)
+            state = solution.__dict__
+            state.update(base)
+            for name, factory in factories:
+                state[name] = factory()
+            state.update(values)
+            state["_states"] = states
+            return solution
+
+        return make
 
     @property
     def states_filled(self) -> bool:

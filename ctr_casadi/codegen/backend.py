@@ -1,0 +1,339 @@
+"""The compiled backend: ``model.solve``, ``model.stability`` and ``tip_jacobians`` run the
+model's generated library (``generate``), not CasADi's virtual machine.
+
+Importing ``ctr_casadi.codegen`` registers a ``CompiledBackend`` (``register``) with ``models.backends`` (the hook the
+models call; they never import codegen). Which backend runs is ``BackendSettings.backend``, or
+else ``$CTR_CASADI_BACKEND``, else "auto" -- the words of ``functions.BACKENDS``:
+
+* "auto": compiled C when a C compiler is found (``settings.find_compiler``), else the VM with
+  ONE ``RuntimeWarning`` per process (shared with ``compile_functions``);
+* "c": compiled C, a ``RuntimeError`` without a compiler;
+* "vm": the VM always (the Python Newton with its continuation, as before).
+
+Per model, on its first compiled call, ``generate`` finds the library in the hash-keyed build
+cache or builds it -- 10-70 s once, announced by one line on stderr saying where and why
+(``announce``). The library is kept on the model. Then:
+
+* ``solve`` without a guess (or with another ``robot``): ``GeneratedModel.solve`` (fast_newton,
+  the load ramp for a cold start under a large load).
+* ``solve`` with a guess: one ``WarmStepper`` step (``<name>_warm_step``) per thread and model.
+  The stepper carries the shooting Jacobian J to the next call when that call's guess is the
+  ``unknowns`` this one returned (a path, ``follow_path``); any other guess restarts it with J = 0,
+  so the step takes a fresh Jacobian (the result does not depend on earlier calls). The input
+  checks are the ones of ``ShapeModel.encode``, done on cached numbers (``_FastInputs``).
+* ``stability``: ``<name>_shooting_jacobian``; ``tip_jacobians``: ``<name>_jacobians``.
+
+A compiled solve that does not converge is solved again in the VM (``rescue_in_vm``, on by
+default: the VM's continuation also ramps the tube rotations), so the compiled backend converges
+wherever the VM did. Models without unknowns (PCC) and the paper's Lyapunov loop always run in
+the VM. ``use_library(model, generated)`` serves a model from a library the caller built
+(``generate`` with its own settings); ``using("vm")`` switches backend for a ``with`` block.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..description.loads import Loads
+from ..description.robot import LENGTH_TOLERANCE
+from ..description.validation import flag, one_of, optional, setting, validate_fields
+from ..models import backends
+from ..models.base import ShapeModel
+from ..models.solution import LazySolution
+from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
+from .runtime import GeneratedModel
+from .settings import CodegenSettings, find_compiler
+
+#: Environment variable that chooses the backend when ``BackendSettings.backend`` is None.
+BACKEND_ENV = "CTR_CASADI_BACKEND"
+
+
+@dataclass(frozen=True)
+class BackendSettings:
+    """Which backend ``model.solve`` uses and how the compiled one builds (module docstring)."""
+
+    backend: str | None = setting(None, optional(one_of(*BACKENDS)))
+    """"auto", "c" or "vm"; None: ``$CTR_CASADI_BACKEND`` if set, else "auto"."""
+    build_dir: str | None = setting(None, optional(_folder))
+    """Folder of the model libraries; None: ``default_build_dir()`` ($CTR_CASADI_BUILD_DIR or
+    ./ctr_casadi_build)."""
+    announce: bool = setting(True, flag())
+    """Print one line on stderr when a model's library is built (not found in the cache)."""
+    rescue_in_vm: bool = setting(True, flag())
+    """Solve again in the VM when a compiled solve does not converge (module docstring)."""
+
+    def __post_init__(self):
+        validate_fields(self)
+
+    def resolved_backend(self) -> str:
+        """``backend``, else ``$CTR_CASADI_BACKEND`` (checked), else "auto"."""
+        if self.backend is not None:
+            return self.backend
+        value = os.environ.get(BACKEND_ENV) or "auto"
+        return value if value in BACKENDS else one_of(*BACKENDS)(f"${BACKEND_ENV}", value)
+
+
+#: The process's settings and the backend they resolve to ($CTR_CASADI_BACKEND is read when the
+#: settings are set: on first use, and by every ``configure``).
+_current: list = []
+
+
+def backend_settings() -> BackendSettings:
+    """The process's backend settings."""
+    if not _current:
+        configure()
+    return _current[0]
+
+
+def resolved_backend() -> str:
+    """The backend that runs now: "auto", "c" or "vm" (``BackendSettings.resolved_backend``)."""
+    if not _current:
+        configure()
+    return _current[1]
+
+
+def configure(settings: BackendSettings | None = None, **changes) -> BackendSettings:
+    """Set the process's backend settings (``settings``, then field ``changes``); returns the
+    previous ones. ``configure()`` restores the defaults."""
+    settings = settings or BackendSettings()
+    if not isinstance(settings, BackendSettings):
+        raise ValueError(f"settings must be a BackendSettings, got {type(settings).__name__}")
+    settings = replace(settings, **changes)
+    previous = _current[0] if _current else BackendSettings()
+    _current[:] = [settings, settings.resolved_backend()]
+    return previous
+
+
+@contextmanager
+def using(backend: str):
+    """``with using("vm"): ...``: the process's backend for the block (not per thread)."""
+    previous = configure(backend_settings(), backend=backend)
+    try:
+        yield
+    finally:
+        configure(previous)
+
+
+def codegen_settings(model: ShapeModel) -> CodegenSettings:
+    """The library settings that solve like ``model.settings``: its tolerance, iteration cap and
+    cold-start rule, the load ramp only if the model continues."""
+    solver = model.settings
+    return CodegenSettings(tolerance=solver.tolerance, max_iter=solver.max_iter,
+                           cold_start_load_number=solver.cold_start_load_number,
+                           load_continuation_stages=CodegenSettings().load_continuation_stages
+                           if solver.continuation else 0)
+
+
+def use_library(model: ShapeModel, generated: GeneratedModel | None) -> None:
+    """Serve ``model`` from ``generated`` (a library of this model; None: forget it, and build
+    the default one on the next compiled call)."""
+    if generated is not None and generated.model is not model:
+        raise ValueError("generated must be a library of this model (generate(model, ...))")
+    model.__dict__.pop("_compiled_backend", None)
+    if generated is not None:
+        model.__dict__["_compiled_backend"] = _ModelLibrary(model, generated)
+
+
+def announce(model: ShapeModel, folder) -> None:
+    """The one line printed before a model's library is built."""
+    print(f"ctr_casadi: building the C library of this {model.name} model in {folder} (first compiled "
+          f"use of the model: no build with this hash in the cache; 10-70 s, once; "
+          f"{BACKEND_ENV}=vm skips it)", file=sys.stderr, flush=True)
+
+
+#: ``Solution.strategy`` of a converged warm step, by stage.
+STRATEGIES = ("warm-step-0", "warm-step-1", "warm-step-2")
+
+
+class _FastInputs:
+    """``ShapeModel.encode``'s checks on numbers cached per model (tube lengths, the design)
+    and per ``Loads`` object (its load vector): the same rules, a few microseconds."""
+
+    def __init__(self, model: ShapeModel):
+        self.model, self.robot = model, model.robot
+        self.n = model.n_tubes
+        self.lengths = tuple(tube.length for tube in model.robot.tubes)
+        self.loads: dict = {}
+
+    def actuation_ok(self, actuation) -> bool:
+        """True if ``Actuation.validate_for(robot)`` would pass (its rules, in order)."""
+        beta, n = actuation.beta, self.n
+        if len(beta) != n or len(actuation.alpha) != n:
+            return False
+        tips = [length - b for length, b in zip(self.lengths, beta)]
+        for k in range(n - 1):
+            if beta[k] < beta[k + 1] - LENGTH_TOLERANCE or tips[k] < tips[k + 1] - LENGTH_TOLERANCE:
+                return False
+        return min(beta) >= 0 and tips[-1] > 0
+
+    def load_vector(self, loads, actuation):
+        """The load vector of ``loads`` if they are valid in ``actuation``, else None."""
+        entry = self.loads.get(id(loads))
+        if entry is None or entry[0] is not loads:
+            if not isinstance(loads, Loads) or any(not 0 <= i < self.n for i in loads.tip_forces):
+                return None
+            reach = max((s for s, _ in loads.point_forces), default=0.0)
+            low = min((s for s, _ in loads.point_forces), default=0.0)
+            if len(self.loads) > 64:
+                self.loads.clear()
+            entry = self.loads[id(loads)] = (loads, self.model.load_layout.encode(loads), reach, low)
+        _, w, reach, low = entry
+        return w if low >= 0 and reach <= self.lengths[0] - actuation.beta[0] else None
+
+    def encode(self, actuation, loads):
+        """(q, w) as ``model.encode`` gives them for the model's robot (its ValueError if invalid)."""
+        loads = _NO_LOADS if loads is None else loads
+        w = self.load_vector(loads, actuation) if self.actuation_ok(actuation) else None
+        if w is None:
+            self.model.encode(actuation, loads)  # raises the ValueError that names the rule
+            raise AssertionError("fast input checks disagree with ShapeModel.encode")  # pragma: no cover
+        return np.array(actuation.alpha + actuation.beta), w
+
+
+_NO_LOADS = Loads()
+
+
+class _ModelLibrary:
+    """One model's library and its per-thread warm steppers."""
+
+    def __init__(self, model: ShapeModel, generated: GeneratedModel):
+        self.model, self.generated = model, generated
+        self.inputs = _FastInputs(model)
+        self.warm = generated.settings.with_warm_step
+        self.local = threading.local()
+        self.graph = generated.compiled("graph")
+        self.graph_slots = tuple((self.graph.index_in(name), name) for name in self.graph.name_in)
+        self.states_index = self.graph.index_out("states")
+        n_z = model.n_unknowns
+        self.make_solution = LazySolution.maker(
+            model.state_fields, model=model.name, tip_position=np.zeros(3), tip_rotation=np.eye(3), converged=False,
+            residual_norm=np.inf, iterations=-1, unknowns=np.zeros(n_z))
+
+    def stepper(self):
+        """This thread's (stepper, the unknowns array its last step returned, or None)."""
+        local = self.local
+        if not hasattr(local, "stepper"):
+            local.stepper, local.returned = self.generated.stepper(), None
+        return local.stepper, local.returned
+
+    def warm_solve(self, actuation, loads, guess):
+        """One warm step from ``guess`` (module docstring) as a ``Solution``."""
+        start = time.perf_counter()
+        q, w = self.inputs.encode(actuation, loads)
+        stepper, returned = self.stepper()
+        if guess is not returned and not _same_vector(guess, returned):
+            stepper.reset(self.model._check_guess(guess))
+        step = stepper.step(q, w)
+        z = step.z.copy()
+        solution = self.make_solution(
+            _GraphStates(self, z, q, w), tip_position=step.tip_position.copy(), tip_rotation=step.tip_rotation.copy(),
+            converged=step.converged, residual_norm=step.residual_norm, iterations=step.chord_steps, unknowns=z,
+            strategy=STRATEGIES[step.stage] if step.converged else "failed", actuation=actuation, loads=loads)
+        solution.solve_time_s = time.perf_counter() - start
+        self.local.returned = z if step.converged else None
+        return solution
+
+    def solve(self, actuation, loads, guess, robot):
+        """The compiled solve, or None (a specialized library cannot take another robot)."""
+        if robot is not None and self.generated.specialized:
+            return None
+        if guess is not None and robot is None and self.warm:
+            return self.warm_solve(actuation, loads, guess)
+        return self.generated.solve(actuation, loads, guess=guess, robot=robot)
+
+
+def _same_vector(guess, returned) -> bool:
+    """Whether ``guess`` holds exactly the numbers of ``returned`` (a float64 vector or None)."""
+    return (returned is not None and isinstance(guess, np.ndarray) and guess.dtype == returned.dtype
+            and guess.shape == returned.shape and guess.tobytes() == returned.tobytes())
+
+
+class _GraphStates:
+    """The state matrix at one warm step's (z, q, w), from the compiled graph when first read
+    (``LazySolution``): the arrays are copies no one changes."""
+
+    __slots__ = ("library", "values")
+
+    def __init__(self, library: _ModelLibrary, z, q, w):
+        self.library, self.values = library, {"z": z, "q": q, "w": w, "p": library.generated.design_vector}
+
+    def __call__(self) -> np.ndarray:
+        library = self.library
+        workspace = library.graph.local()
+        for index, name in library.graph_slots:
+            workspace.inputs[index][:] = self.values[name]
+        workspace.run()
+        return np.array(workspace.out(library.states_index))
+
+
+class CompiledBackend:
+    """The backend ``models.backends`` calls (``register``)."""
+
+    def __init__(self, generate):
+        self.generate = generate
+        """``codegen.generate`` (passed in: it lives in the package, which imports this module)."""
+        self._lock = threading.Lock()
+
+    def library(self, model: ShapeModel) -> _ModelLibrary | None:
+        """The model's library (found or built on first use), or None where the VM runs."""
+        backend = resolved_backend()
+        if backend == "vm":
+            return None
+        served = model.__dict__.get("_compiled_backend")
+        if served is not None:
+            return served
+        if not (isinstance(model, ShapeModel) and model.n_unknowns):
+            return None
+        if find_compiler() is None:
+            _vm_fallback(FunctionBuildSettings(backend=backend), f"the {model.name} model")
+            return None
+        with self._lock:
+            served = model.__dict__.get("_compiled_backend")
+            if served is None:
+                settings = backend_settings()
+                hook = (lambda folder: announce(model, folder)) if settings.announce else None
+                generated = self.generate(model, out_dir=settings.build_dir, settings=codegen_settings(model),
+                                     announce=hook)
+                served = model.__dict__["_compiled_backend"] = _ModelLibrary(model, generated)
+        return served
+
+    def solve(self, model, actuation, loads, guess, robot):
+        library = self.library(model)
+        if library is None:
+            return None
+        solution = library.solve(actuation, loads, guess, robot)
+        if solution is None or not solution.converged and backend_settings().rescue_in_vm:
+            return None  # ShapeModel.solve goes on in the VM
+        return solution
+
+    def shooting_jacobian(self, model, z, q, w, p):
+        library = self.library(model)
+        if library is None:
+            return None
+        generated = library.generated
+        if generated.specialized and np.any(p != generated.design_vector):
+            return None
+        workspace = generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p)
+        return np.array(workspace.out("jacobian"))
+
+    def tip_jacobians(self, model, solution, robot):
+        library = self.library(model)
+        if library is None or not library.generated.settings.with_jacobians or (
+                robot is not None and library.generated.specialized):
+            return None
+        return library.generated.tip_jacobians(solution, robot)
+
+
+def register(generate) -> CompiledBackend:
+    """Register the compiled backend, building with ``generate`` (``codegen.generate``), with
+    ``models.backends``; ``codegen/__init__`` calls it on import. Returns it."""
+    backend = CompiledBackend(generate)
+    backends.register(backend)
+    return backend
