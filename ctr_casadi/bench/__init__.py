@@ -7,7 +7,8 @@ For each model (a column; ``cases.MODEL_CASES``) on the Table 2 robot under the 
 forces it measures, in one run (``measurements``): the baseline (one call of the generated graph
 in the pure C harness, ``harness``), the C warm step carrying z and J, the same step from Python
 (``WarmStepper``, ctypes), the full generated solve warm in C and from Python
-(``GeneratedModel.solve``), ``model.solve`` in CasADi's virtual machine, cold C solves, the
+(``GeneratedModel.solve``), ``model.solve`` through the default backend (compiled: the warm
+step behind the Python API) and in CasADi's virtual machine, cold C solves, the
 vector batch (``solve_batch`` under a 0.02 N tip load), the tip error against Cosserat with 160 steps per segment, and the
 C size and compile time. The table (``table``) names the machine and its load at the start.
 
@@ -22,7 +23,7 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from ..codegen import CodegenSettings, default_build_dir
+from ..codegen import CodegenSettings, backend, default_build_dir
 from ..description import presets
 from ..models.cosserat import CosseratModel
 from .cases import MODEL_CASES, QUICK, QUICK_CASE, SMOKE_CASES, BenchSettings, actuation_path, workspace_slice
@@ -81,7 +82,8 @@ def main(argv=None) -> str:
     harness = compile_harness(build_dir, CodegenSettings().resolved_compiler())
     robot, loads = presets.table2(), presets.table3_loads()
     path = actuation_path(settings.path_steps)
-    reference_tip = CosseratModel(robot, steps_per_segment=160).solve(path[0], loads).tip_position
+    with backend.using("vm"):  # one solve: not worth compiling a Cosserat-160 library
+        reference_tip = CosseratModel(robot, steps_per_segment=160).solve(path[0], loads).tip_position
     batch = workspace_slice(settings.batch_size, robot, settings.batch_density)
     rows = []
     for label, make in cases.items():

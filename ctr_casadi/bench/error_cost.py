@@ -35,7 +35,7 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-from ..codegen import CodegenSettings, FunctionBuildSettings, compile_functions, default_build_dir, generate
+from ..codegen import CodegenSettings, FunctionBuildSettings, backend, compile_functions, default_build_dir, generate
 from ..description import presets
 from ..models.base import rate_at_zero_length
 from ..models.cosserat import CosseratModel
@@ -89,12 +89,13 @@ def path_reference(robot, loads, path, cache: Path) -> tuple[np.ndarray, np.ndar
         return data["index"], data["tips"]
     model = CosseratModel(robot, steps_per_segment=REFERENCE_STEPS, point_force_slots=0)
     index, tips, z = np.arange(0, len(path), EVERY), [], None
-    for k in index:
-        solution = model.solve(path[k], loads, guess=z)
-        if not solution.converged:
-            raise RuntimeError(f"the Cosserat-{REFERENCE_STEPS} reference did not converge at path point {k}")
-        z = solution.unknowns
-        tips.append(solution.tip_position)
+    with backend.using("vm"):  # a few solves: not worth compiling a Cosserat-160 library
+        for k in index:
+            solution = model.solve(path[k], loads, guess=z)
+            if not solution.converged:
+                raise RuntimeError(f"the Cosserat-{REFERENCE_STEPS} reference did not converge at path point {k}")
+            z = solution.unknowns
+            tips.append(solution.tip_position)
     cache.parent.mkdir(parents=True, exist_ok=True)
     np.savez(cache, index=index, tips=np.array(tips))
     return index, np.array(tips)
@@ -105,6 +106,7 @@ def prepare(label, family, group, model, path, loads, reference, harness, build_
     generated = generate(model, out_dir=build_dir, derivative_directions=DERIVATIVE_DIRECTIONS[family],
                          with_jacobians=False)
     warm_step = generated.function("warm_step")
+    backend.use_library(model, generated)  # model.solve (compiled backend) runs this library
     first = model.solve(path[0], loads)
     n_z = model.n_unknowns
     # (q, w, p, z0, J0): the carry mode replaces z0 and J0 from the second call on (J0 = 0 first)

@@ -1,5 +1,7 @@
 """The measurements of one model column. Every time is a median of one run [us]; the table
-divides each by the column's baseline, one C residual evaluation measured in the same run."""
+divides each by the column's baseline, one C residual evaluation measured in the same run.
+``model.solve`` runs in the VM where a row says so (``codegen.backend.using("vm")``), else through
+the default backend, served from the column's library (``backend.use_library``)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..apps.batch import solve_batch
-from ..codegen import GeneratedModel, generate, with_batch_chain
+from ..codegen import GeneratedModel, backend, generate, with_batch_chain
 from ..description.loads import Loads
 from ..description.robot import Actuation
 from ..models.base import ShapeModel
@@ -46,14 +48,15 @@ def vm_rows(run: ModelRun) -> dict:
     """``model.solve`` (CasADi VM, Newton + continuation) warm along the path; fills the roots."""
     model = run.model
     run.inputs = [dict(zip("qwp", model.encode(a, run.loads))) for a in run.path]
-    solution = first = model.solve(run.path[0], run.loads)
-    run.roots, times, converged = [solution.unknowns], [], 0
-    for actuation in run.path[1:]:
-        start = time.perf_counter()
-        solution = model.solve(actuation, run.loads, guess=solution.unknowns)
-        times.append(time.perf_counter() - start)
-        converged += solution.converged
-        run.roots.append(solution.unknowns)
+    with backend.using("vm"):
+        solution = first = model.solve(run.path[0], run.loads)
+        run.roots, times, converged = [solution.unknowns], [], 0
+        for actuation in run.path[1:]:
+            start = time.perf_counter()
+            solution = model.solve(actuation, run.loads, guess=solution.unknowns)
+            times.append(time.perf_counter() - start)
+            converged += solution.converged
+            run.roots.append(solution.unknowns)
     return {"model.solve, warm (VM)": _median_us(times), "model.solve, warm converged": f"{converged}/{len(times)}",
             "_first_tip": first.tip_position}
 
@@ -119,6 +122,32 @@ def python_compiled_rows(run: ModelRun, warm_step_tips: np.ndarray) -> dict:
     return row
 
 
+def default_backend_rows(run: ModelRun, c_warm_step_us: float) -> dict:
+    """``model.solve(actuation, loads, guess=previous.unknowns)`` along the path through the
+    default backend (``codegen.backend``: compiled, the model served from the benchmark's library),
+    and the ``WarmStepper`` alone, interleaved path by path ``repeats`` times: the ratio to the C
+    warm step and the Python overhead per call (the medians' difference)."""
+    model, generated, loads = run.model, run.generated, run.loads
+    solve_times, step_times, converged = [], [], 0
+    for _ in range(run.settings.repeats):
+        stepper = generated.stepper(loads, guess=run.roots[0])
+        for k in range(1, len(run.path)):
+            start = time.perf_counter()
+            stepper.step(run.inputs[k]["q"])
+            step_times.append(time.perf_counter() - start)
+        solution = model.solve(run.path[0], loads, guess=run.roots[0])
+        for actuation in run.path[1:]:
+            start = time.perf_counter()
+            solution = model.solve(actuation, loads, guess=solution.unknowns)
+            solve_times.append(time.perf_counter() - start)
+            converged += solution.converged
+    solve_us, step_us = _median_us(solve_times), _median_us(step_times)
+    return {"model.solve, warm (default backend)": solve_us, "model.solve, default backend": backend.effective_backend(),
+            "model.solve default backend converged": f"{converged}/{len(solve_times)}",
+            "model.solve warm / C warm step": solve_us / c_warm_step_us,
+            "model.solve warm - WarmStepper.step [us]": solve_us - step_us}
+
+
 def batch_rows(run: ModelRun, Q: np.ndarray) -> dict:
     """The vector batch (``solve_batch``: neighbour order, chained warm step, threads) on the
     configurations Q under ``BATCH_LOADS``; also builds (or finds) the library with the chain."""
@@ -141,6 +170,7 @@ def bench_model(label: str, model: ShapeModel, settings: BenchSettings, harness:
     """Every row of one model column (a dict of table cells; times in us)."""
     directions = codegen_directions(label)
     generated = generate(model, out_dir=build_dir, derivative_directions=directions)
+    backend.use_library(model, generated)  # model.solve's compiled backend runs this library
     run = ModelRun(label, model, generated, settings, harness, path, loads)
     row = {"model": label, "unknowns": model.n_unknowns, "derivative directions": directions,
            "C size [KB]": generated.c_size_bytes / 1024, "compile [s]": generated.compile_time_s}
@@ -149,5 +179,6 @@ def bench_model(label: str, model: ShapeModel, settings: BenchSettings, harness:
     row.update(baseline_row(run))
     row.update(c_rows(run))
     row.update(python_compiled_rows(run, row.pop("_warm_step_tips")))
+    row.update(default_backend_rows(run, row["C warm step, carried J"]))
     row.update(batch_rows(run, batch))
     return row

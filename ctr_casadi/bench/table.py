@@ -24,6 +24,11 @@ ROWS = [
     ("Python vs C warm step tip [um]", "{:.1e}"),
     ("C solve_tip, warm", "time"),
     ("GeneratedModel.solve, warm (ctypes)", "time"),
+    ("model.solve, warm (default backend)", "time"),
+    ("model.solve, default backend", "{}"),
+    ("model.solve default backend converged", "{}"),
+    ("model.solve warm / C warm step", "{:.2f}x"),
+    ("model.solve warm - WarmStepper.step [us]", "{:.1f}"),
     ("model.solve, warm (VM)", "time"),
     ("model.solve, warm converged", "{}"),
     ("warm step vs model.solve tip [um]", "{:.1e}"),
@@ -57,6 +62,12 @@ NOTES = [
     "- *C solve_tip, warm*: the full generated solve (fast_newton, a Jacobian per iteration) from the "
     "previous z; *GeneratedModel.solve*: the full solve from Python returning a `Solution` (ctypes); "
     "*model.solve*: the Python solve in CasADi's virtual machine (Newton with continuation), warm.",
+    "- *model.solve, warm (default backend)*: `model.solve(actuation, loads, guess=previous.unknowns)` "
+    "through the backend `CTR_CASADI_BACKEND` chooses (auto: compiled; `ctr_casadi.codegen.backend`), "
+    "i.e. one `WarmStepper` step carrying J plus the input checks and a lazy `Solution`; timed per call "
+    "over `repeats` passes of the path, interleaved with passes of `WarmStepper.step` alone. Its ratio "
+    "to the C warm step and the difference of the two Python medians (the Python overhead) are in the "
+    "next rows.",
     "- *C cold*: `<name>_solve_tip` from the default guess at every `cold_every`-th path configuration "
     "(fast_newton, the load ramp when the cold-start policy asks for it).",
     "- *vector batch*: `solve_batch` under the workspace sweep's load (0.02 N along -y on the innermost "

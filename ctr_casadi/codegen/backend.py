@@ -99,6 +99,13 @@ def resolved_backend() -> str:
     return _current[1]
 
 
+def effective_backend() -> str:
+    """What a model with unknowns runs now: "c" (compiled) or "vm" ("auto" resolved by whether
+    this machine has a C compiler)."""
+    backend = resolved_backend()
+    return "c" if backend == "c" or (backend == "auto" and find_compiler() is not None) else "vm"
+
+
 def configure(settings: BackendSettings | None = None, **changes) -> BackendSettings:
     """Set the process's backend settings (``settings``, then field ``changes``); returns the
     previous ones. ``configure()`` restores the defaults."""
@@ -163,38 +170,41 @@ class _FastInputs:
         self.loads: dict = {}
 
     def actuation_ok(self, actuation) -> bool:
-        """True if ``Actuation.validate_for(robot)`` would pass (its rules, in order)."""
-        beta, n = actuation.beta, self.n
-        if len(beta) != n or len(actuation.alpha) != n:
+        """True if ``Actuation.validate_for(robot)`` would pass (its rules; the Actuation itself
+        holds finite numbers)."""
+        beta, lengths = actuation.beta, self.lengths
+        if len(beta) != self.n or len(actuation.alpha) != self.n:
             return False
-        tips = [length - b for length, b in zip(self.lengths, beta)]
-        for k in range(n - 1):
-            if beta[k] < beta[k + 1] - LENGTH_TOLERANCE or tips[k] < tips[k + 1] - LENGTH_TOLERANCE:
+        previous_beta, previous_tip = beta[0], lengths[0] - beta[0]
+        for k in range(1, self.n):
+            tip = lengths[k] - beta[k]
+            if previous_beta < beta[k] - LENGTH_TOLERANCE or previous_tip < tip - LENGTH_TOLERANCE:
                 return False
-        return min(beta) >= 0 and tips[-1] > 0
+            previous_beta, previous_tip = beta[k], tip
+        return min(beta) >= 0 and previous_tip > 0
 
-    def load_vector(self, loads, actuation):
-        """The load vector of ``loads`` if they are valid in ``actuation``, else None."""
-        entry = self.loads.get(id(loads))
-        if entry is None or entry[0] is not loads:
-            if not isinstance(loads, Loads) or any(not 0 <= i < self.n for i in loads.tip_forces):
-                return None
-            reach = max((s for s, _ in loads.point_forces), default=0.0)
-            low = min((s for s, _ in loads.point_forces), default=0.0)
-            if len(self.loads) > 64:
-                self.loads.clear()
-            entry = self.loads[id(loads)] = (loads, self.model.load_layout.encode(loads), reach, low)
-        _, w, reach, low = entry
-        return w if low >= 0 and reach <= self.lengths[0] - actuation.beta[0] else None
+    def load_entry(self, loads):
+        """(loads, load vector, largest and smallest point-force s) of valid-index ``loads``, or None."""
+        if not isinstance(loads, Loads) or any(not 0 <= i < self.n for i in loads.tip_forces):
+            return None
+        where = [s for s, _ in loads.point_forces]
+        if len(self.loads) > 64:
+            self.loads.clear()
+        entry = self.loads[id(loads)] = (loads, self.model.load_layout.encode(loads), max(where, default=0.0),
+                                         min(where, default=0.0))
+        return entry
 
     def encode(self, actuation, loads):
         """(q, w) as ``model.encode`` gives them for the model's robot (its ValueError if invalid)."""
         loads = _NO_LOADS if loads is None else loads
-        w = self.load_vector(loads, actuation) if self.actuation_ok(actuation) else None
-        if w is None:
+        entry = self.loads.get(id(loads))
+        if entry is None or entry[0] is not loads:
+            entry = self.load_entry(loads)
+        if entry is None or not self.actuation_ok(actuation) or entry[3] < 0 \
+                or entry[2] > self.lengths[0] - actuation.beta[0]:
             self.model.encode(actuation, loads)  # raises the ValueError that names the rule
             raise AssertionError("fast input checks disagree with ShapeModel.encode")  # pragma: no cover
-        return np.array(actuation.alpha + actuation.beta), w
+        return np.array(actuation.alpha + actuation.beta), entry[1]
 
 
 _NO_LOADS = Loads()
@@ -217,58 +227,59 @@ class _ModelLibrary:
             residual_norm=np.inf, iterations=-1, unknowns=np.zeros(n_z))
 
     def stepper(self):
-        """This thread's (stepper, the unknowns array its last step returned, or None)."""
+        """This thread's (stepper, a view of the z its last converged step returned, or None)."""
         local = self.local
         if not hasattr(local, "stepper"):
-            local.stepper, local.returned = self.generated.stepper(), None
-        return local.stepper, local.returned
+            local.stepper, local.latest = self.generated.stepper(), None
+        return local.stepper, local.latest
 
     def warm_solve(self, actuation, loads, guess):
         """One warm step from ``guess`` (module docstring) as a ``Solution``."""
         start = time.perf_counter()
         q, w = self.inputs.encode(actuation, loads)
-        stepper, returned = self.stepper()
-        if guess is not returned and not _same_vector(guess, returned):
+        stepper, latest = self.stepper()
+        if not _same_vector(guess, latest):
             stepper.reset(self.model._check_guess(guess))
         step = stepper.step(q, w)
-        z = step.z.copy()
-        solution = self.make_solution(
+        elapsed = time.perf_counter() - start
+        z, converged = step.z.copy(), step.converged
+        self.local.latest = step.z if converged else None  # the stepper's own buffer: what it starts from
+        return self.make_solution(
             _GraphStates(self, z, q, w), tip_position=step.tip_position.copy(), tip_rotation=step.tip_rotation.copy(),
-            converged=step.converged, residual_norm=step.residual_norm, iterations=step.chord_steps, unknowns=z,
-            strategy=STRATEGIES[step.stage] if step.converged else "failed", actuation=actuation, loads=loads)
-        solution.solve_time_s = time.perf_counter() - start
-        self.local.returned = z if step.converged else None
-        return solution
+            converged=converged, residual_norm=step.residual_norm, iterations=step.chord_steps, unknowns=z,
+            strategy=STRATEGIES[step.stage] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
+            loads=loads)
 
     def solve(self, actuation, loads, guess, robot):
         """The compiled solve, or None (a specialized library cannot take another robot)."""
-        if robot is not None and self.generated.specialized:
-            return None
         if guess is not None and robot is None and self.warm:
             return self.warm_solve(actuation, loads, guess)
+        if robot is not None and self.generated.specialized:
+            return None
         return self.generated.solve(actuation, loads, guess=guess, robot=robot)
 
 
-def _same_vector(guess, returned) -> bool:
-    """Whether ``guess`` holds exactly the numbers of ``returned`` (a float64 vector or None)."""
-    return (returned is not None and isinstance(guess, np.ndarray) and guess.dtype == returned.dtype
-            and guess.shape == returned.shape and guess.tobytes() == returned.tobytes())
+def _same_vector(guess, latest) -> bool:
+    """Whether ``guess`` holds exactly the numbers of ``latest`` (a float64 vector or None)."""
+    return (latest is not None and isinstance(guess, np.ndarray) and guess.dtype == latest.dtype
+            and guess.shape == latest.shape and guess.tobytes() == latest.tobytes())
 
 
 class _GraphStates:
     """The state matrix at one warm step's (z, q, w), from the compiled graph when first read
     (``LazySolution``): the arrays are copies no one changes."""
 
-    __slots__ = ("library", "values")
+    __slots__ = ("library", "z", "q", "w")
 
     def __init__(self, library: _ModelLibrary, z, q, w):
-        self.library, self.values = library, {"z": z, "q": q, "w": w, "p": library.generated.design_vector}
+        self.library, self.z, self.q, self.w = library, z, q, w
 
     def __call__(self) -> np.ndarray:
         library = self.library
         workspace = library.graph.local()
+        values = {"z": self.z, "q": self.q, "w": self.w, "p": library.generated.design_vector}
         for index, name in library.graph_slots:
-            workspace.inputs[index][:] = self.values[name]
+            workspace.inputs[index][:] = values[name]
         workspace.run()
         return np.array(workspace.out(library.states_index))
 
@@ -283,7 +294,7 @@ class CompiledBackend:
 
     def library(self, model: ShapeModel) -> _ModelLibrary | None:
         """The model's library (found or built on first use), or None where the VM runs."""
-        backend = resolved_backend()
+        backend = _current[1] if _current else resolved_backend()
         if backend == "vm":
             return None
         served = model.__dict__.get("_compiled_backend")

@@ -5,8 +5,10 @@ solves and generated C (``ctr_casadi.codegen``), and the paper's Lyapunov loop b
     python -m studies.table4_timing.run [--quick] [--output DIR] [--count N] [--no-codegen]
 
 Every solve is a COLD solve (no guess), as in the paper's 50 tests. Times are wall times of
-``model.solve`` (Python: CasADi's virtual machine + our continuation logic) and of
-``GeneratedModel.solve`` (compiled fast_newton with the load-continuation fallback of codegen).
+``model.solve`` (Python: CasADi's virtual machine + our continuation logic; this study runs it in
+the VM whatever ``CTR_CASADI_BACKEND`` says, ``codegen.backend.using("vm")``, since its compiled
+rows are the ``[generated C]`` ones) and of ``GeneratedModel.solve`` (compiled fast_newton with the
+load-continuation fallback of codegen).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import json
 import numpy as np
 
 import ctr_casadi as cc
+from ctr_casadi.codegen import backend
 from ctr_casadi.models.pcc import PCCModel
 from ctr_casadi.models.pcs import PCSModel
 from studies.common import (write_summary, Progress, environment_note, paper_load_cases, parse_arguments,
@@ -65,6 +68,17 @@ def main(argv=None) -> dict:
     configurations = random_table2_configurations(count, seed=args.seed)
     reference_label = "Cosserat, 40 RK4 steps/segment"
     rows = []
+    with backend.using("vm"):  # the Python rows; GeneratedModel.solve is the compiled one
+        _time_cases(models, configurations, reference_label, count, args, rows)
+    write_table(rows, args.output / "table4", title="Average computation time per configuration (cold solves)")
+    summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": count,
+               "codegen": use_codegen, "rows": rows}
+    write_summary(args.output, summary, default=float)
+    return summary
+
+
+def _time_cases(models: dict, configurations, reference_label: str, count: int, args, rows: list) -> None:
+    """Every model on every configuration of both load cases; appends one row per (case, model)."""
     for case, loads in paper_load_cases().items():
         progress = Progress(count, f"table4 {case}", not args.no_progress)
         per_model = {label: [] for label in models}
@@ -86,11 +100,6 @@ def main(argv=None) -> dict:
                 "max_je_vs_cosserat_percent": float(np.nanmax(errors)) if np.any(np.isfinite(errors)) else float("nan"),
                 "paper_mean_time_s": _paper(label, case),
             })
-    write_table(rows, args.output / "table4", title="Average computation time per configuration (cold solves)")
-    summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": count,
-               "codegen": use_codegen, "rows": rows}
-    write_summary(args.output, summary, default=float)
-    return summary
 
 
 if __name__ == "__main__":
