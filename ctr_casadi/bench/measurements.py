@@ -122,30 +122,43 @@ def python_compiled_rows(run: ModelRun, warm_step_tips: np.ndarray) -> dict:
     return row
 
 
+def _timed_pass(call, items) -> tuple[list, list]:
+    """(wall, thread CPU) seconds of ``call(item)`` for each item."""
+    wall, cpu = [], []
+    for item in items:
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        call(item)
+        cpu.append(time.thread_time() - start_cpu)
+        wall.append(time.perf_counter() - start)
+    return wall, cpu
+
+
 def default_backend_rows(run: ModelRun, c_warm_step_us: float) -> dict:
     """``model.solve(actuation, loads, guess=previous.unknowns)`` along the path through the
     default backend (``codegen.backend``: compiled, the model served from the benchmark's library),
     and the ``WarmStepper`` alone, interleaved path by path ``repeats`` times: the ratio to the C
-    warm step and the Python overhead per call (the medians' difference)."""
+    warm step and the Python overhead per call (the difference of the medians, wall clock and the
+    thread's CPU time, which other processes on the machine disturb less)."""
     model, generated, loads = run.model, run.generated, run.loads
-    solve_times, step_times, converged = [], [], 0
+    times = {"solve": ([], []), "step": ([], [])}
+    solutions = []
     for _ in range(run.settings.repeats):
         stepper = generated.stepper(loads, guess=run.roots[0])
-        for k in range(1, len(run.path)):
-            start = time.perf_counter()
-            stepper.step(run.inputs[k]["q"])
-            step_times.append(time.perf_counter() - start)
-        solution = model.solve(run.path[0], loads, guess=run.roots[0])
-        for actuation in run.path[1:]:
-            start = time.perf_counter()
-            solution = model.solve(actuation, loads, guess=solution.unknowns)
-            solve_times.append(time.perf_counter() - start)
-            converged += solution.converged
-    solve_us, step_us = _median_us(solve_times), _median_us(step_times)
+        for kept, new in zip(times["step"], _timed_pass(stepper.step, [inputs["q"] for inputs in run.inputs[1:]])):
+            kept.extend(new)
+        solutions[:] = [model.solve(run.path[0], loads, guess=run.roots[0])]
+
+        def warm(actuation):
+            solutions.append(model.solve(actuation, loads, guess=solutions[-1].unknowns))
+
+        for kept, new in zip(times["solve"], _timed_pass(warm, run.path[1:])):
+            kept.extend(new)
+    (solve_us, solve_cpu), (step_us, step_cpu) = ([_median_us(t) for t in times[k]] for k in ("solve", "step"))
+    converged = sum(s.converged for s in solutions[1:])
     return {"model.solve, warm (default backend)": solve_us, "model.solve, default backend": backend.effective_backend(),
-            "model.solve default backend converged": f"{converged}/{len(solve_times)}",
+            "model.solve default backend converged": f"{converged}/{len(solutions) - 1} (last pass)",
             "model.solve warm / C warm step": solve_us / c_warm_step_us,
-            "model.solve warm - WarmStepper.step [us]": solve_us - step_us}
+            "model.solve warm - WarmStepper.step [us]": f"{solve_us - step_us:.1f} wall / {solve_cpu - step_cpu:.1f} CPU"}
 
 
 def batch_rows(run: ModelRun, Q: np.ndarray) -> dict:

@@ -28,7 +28,7 @@ ROWS = [
     ("model.solve, default backend", "{}"),
     ("model.solve default backend converged", "{}"),
     ("model.solve warm / C warm step", "{:.2f}x"),
-    ("model.solve warm - WarmStepper.step [us]", "{:.1f}"),
+    ("model.solve warm - WarmStepper.step [us]", "{}"),
     ("model.solve, warm (VM)", "time"),
     ("model.solve, warm converged", "{}"),
     ("warm step vs model.solve tip [um]", "{:.1e}"),

@@ -42,7 +42,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..description.loads import Loads
-from ..description.robot import LENGTH_TOLERANCE
+from ..description.robot import LENGTH_TOLERANCE, Actuation
 from ..description.validation import flag, one_of, optional, setting, validate_fields
 from ..models import backends
 from ..models.base import ShapeModel
@@ -172,6 +172,8 @@ class _FastInputs:
     def actuation_ok(self, actuation) -> bool:
         """True if ``Actuation.validate_for(robot)`` would pass (its rules; the Actuation itself
         holds finite numbers)."""
+        if not isinstance(actuation, Actuation):
+            return False
         beta, lengths = actuation.beta, self.lengths
         if len(beta) != self.n or len(actuation.alpha) != self.n:
             return False
@@ -324,13 +326,18 @@ class CompiledBackend:
             return None  # ShapeModel.solve goes on in the VM
         return solution
 
-    def shooting_jacobian(self, model, z, q, w, p):
+    def shooting_jacobian(self, model, solution, robot):
         library = self.library(model)
         if library is None:
             return None
         generated = library.generated
-        if generated.specialized and np.any(p != generated.design_vector):
+        if robot is None:
+            (q, w), p = library.inputs.encode(solution.actuation, solution.loads), generated.design_vector
+        elif generated.specialized:
             return None
+        else:
+            q, w, p = model.encode(solution.actuation, solution.loads, robot)
+        z = np.asarray(solution.unknowns, dtype=float).ravel()
         workspace = generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p)
         return np.array(workspace.out("jacobian"))
 

@@ -22,8 +22,9 @@ class CompiledBackend(Protocol):
     def solve(self, model, actuation, loads, guess, robot):
         """A ``Solution`` of ``model.solve(actuation, loads, guess, robot)``, or None to decline."""
 
-    def shooting_jacobian(self, model, z, q, w, p):
-        """d residual / d z at (z, q, w, p) as a numpy array, or None to decline."""
+    def shooting_jacobian(self, model, solution, robot):
+        """d residual / d z at a ``solution`` (its unknowns, actuation, loads; ``robot`` as in
+        ``ShapeModel.stability``) as a numpy array, or None to decline."""
 
     def tip_jacobians(self, model, solution, robot):
         """(jacobian_actuation, compliance) at a converged ``solution``, or None to decline."""
@@ -47,11 +48,13 @@ def compiled_solve(model, actuation, loads, guess, robot):
     return _registered[0].solve(model, actuation, loads, guess, robot) if _registered else None
 
 
-def shooting_jacobian(model, z, q, w, p) -> np.ndarray:
-    """d residual / d z: from the registered backend, else the model's graph in the VM."""
-    jacobian = _registered[0].shooting_jacobian(model, z, q, w, p) if _registered else None
+def shooting_jacobian(model, solution, robot=None) -> np.ndarray:
+    """d residual / d z at ``solution``: from the registered backend, else the model's graph in
+    the VM."""
+    jacobian = _registered[0].shooting_jacobian(model, solution, robot) if _registered else None
     if jacobian is None:
-        jacobian = np.asarray(model.shooting_jacobian_function(z, q, w, p), dtype=float)
+        q, w, p = model.encode(solution.actuation, solution.loads, robot)
+        jacobian = np.asarray(model.shooting_jacobian_function(solution.unknowns, q, w, p), dtype=float)
     return jacobian
 
 

@@ -240,8 +240,7 @@ class ShapeModel:
         A model without unknowns (PCC) has margin inf and sign +1."""
         if not isinstance(solution, Solution):
             raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
-        q, w, p = self.encode(solution.actuation, solution.loads, robot)
-        jac = backends.shooting_jacobian(self, solution.unknowns, q, w, p)  # compiled, or the VM
+        jac = backends.shooting_jacobian(self, solution, robot)  # compiled, or the VM
         return stability_margin(jac), det_sign(jac)
 
     def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:

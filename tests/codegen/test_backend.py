@@ -173,6 +173,10 @@ def test_fast_input_checks_are_those_of_encode(model, compiled):
     assert accepted > 20 and rejected > 20
     with pytest.raises(ValueError, match="alpha must have length 3"):
         model.solve(cc.Actuation(alpha=(0, 0), beta=(0.1, 0.05)), LOADS, guess=np.zeros(5))
+    with pytest.raises(ValueError, match="actuation must be a ctr_casadi.Actuation"):
+        model.solve((0, 0, 0, 0.1, 0.05, 0.04), LOADS, guess=np.zeros(5))
+    with pytest.raises(ValueError, match="loads must be a ctr_casadi.Loads"):
+        model.solve(path(1)[0], {"tip": 1}, guess=np.zeros(5))
 
 
 def test_no_compiler_means_the_vm_with_one_warning(model, monkeypatch, build_dir):
