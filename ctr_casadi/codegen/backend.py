@@ -1,9 +1,10 @@
 """The compiled backend: ``model.solve``, ``model.stability`` and ``tip_jacobians`` run the
 model's generated library (``generate``), not CasADi's virtual machine.
 
-Importing ``ctr_casadi.codegen`` registers a ``CompiledBackend`` (``register``) with ``models.backends`` (the hook the
-models call; they never import codegen). Which backend runs is ``BackendSettings.backend``, or
-else ``$CTR_CASADI_BACKEND``, else "auto" -- the words of ``functions.BACKENDS``:
+Importing ``ctr_casadi.codegen`` registers a ``CompiledBackend`` (``register``) with
+``models.backends`` (the hook the models call; they never import codegen). Which backend runs is
+``BackendSettings.backend``, or else ``$CTR_CASADI_BACKEND``, else "auto" -- the words of
+``functions.BACKENDS``:
 
 * "auto": compiled C when a C compiler is found (``settings.find_compiler``), else the VM with
   ONE ``RuntimeWarning`` per process (shared with ``compile_functions``);
@@ -313,7 +314,7 @@ class CompiledBackend:
                 settings = backend_settings()
                 hook = (lambda folder: announce(model, folder)) if settings.announce else None
                 generated = self.generate(model, out_dir=settings.build_dir, settings=codegen_settings(model),
-                                     announce=hook)
+                                          announce=hook)
                 served = model.__dict__["_compiled_backend"] = _ModelLibrary(model, generated)
         return served
 
