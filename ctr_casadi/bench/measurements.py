@@ -155,10 +155,35 @@ def default_backend_rows(run: ModelRun, c_warm_step_us: float) -> dict:
             kept.extend(new)
     (solve_us, solve_cpu), (step_us, step_cpu) = ([_median_us(t) for t in times[k]] for k in ("solve", "step"))
     converged = sum(s.converged for s in solutions[1:])
-    return {"model.solve, warm (default backend)": solve_us, "model.solve, default backend": backend.effective_backend(),
-            "model.solve default backend converged": f"{converged}/{len(solutions) - 1} (last pass)",
-            "model.solve warm / C warm step": solve_us / c_warm_step_us,
-            "model.solve warm - WarmStepper.step [us]": f"{solve_us - step_us:.1f} wall / {solve_cpu - step_cpu:.1f} CPU"}
+    row = {"model.solve, warm (default backend)": solve_us, "model.solve, default backend": backend.effective_backend(),
+           "model.solve default backend converged": f"{converged}/{len(solutions) - 1} (last pass)",
+           "model.solve warm / C warm step": solve_us / c_warm_step_us,
+           "model.solve warm - WarmStepper.step [us]": f"{solve_us - step_us:.1f} wall / {solve_cpu - step_cpu:.1f} CPU"}
+    row["Python only: WarmStepper.step / model.solve warm [us]"] = (
+        "{:.1f} / {:.1f} CPU".format(*python_only(run)) if backend.effective_backend() == "c"
+        else "(not measured: model.solve runs in the VM)")
+    return row
+
+
+def python_only(run: ModelRun, calls: int = 20000) -> tuple[float, float]:
+    """Thread CPU medians [us] of ``WarmStepper.step`` and of warm ``model.solve`` (default
+    backend) with the foreign call replaced by a no-op: their Python cost alone, which the C time
+    and other processes do not blur. Both output sets hold converged steps first (two real
+    steps), so every stubbed call reads a converged result."""
+    model, loads, actuation = run.model, run.loads, run.path[1]
+    solution = model.solve(actuation, loads, guess=run.roots[1])
+    solution = model.solve(actuation, loads, guess=solution.unknowns)
+    stepper = model.__dict__["_compiled_backend"].stepper()[0]
+    foreign, q = stepper._eval, run.inputs[1]["q"]
+    stepper._eval = lambda *args: 0  # instrumentation: the C call skipped
+    try:
+        steps = _timed_pass(lambda _: stepper.step(q), range(calls))[1]
+        solves = [solution]
+        solve_cpu = _timed_pass(lambda _: solves.append(model.solve(actuation, loads, guess=solves.pop().unknowns)),
+                                range(calls))[1]
+    finally:
+        stepper._eval = foreign
+    return _median_us(steps), _median_us(solve_cpu)
 
 
 def batch_rows(run: ModelRun, Q: np.ndarray) -> dict:

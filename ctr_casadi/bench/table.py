@@ -29,6 +29,7 @@ ROWS = [
     ("model.solve default backend converged", "{}"),
     ("model.solve warm / C warm step", "{:.2f}x"),
     ("model.solve warm - WarmStepper.step [us]", "{}"),
+    ("Python only: WarmStepper.step / model.solve warm [us]", "{}"),
     ("model.solve, warm (VM)", "time"),
     ("model.solve, warm converged", "{}"),
     ("warm step vs model.solve tip [um]", "{:.1e}"),
@@ -67,7 +68,8 @@ NOTES = [
     "i.e. one `WarmStepper` step carrying J plus the input checks and a lazy `Solution`; timed per call "
     "over `repeats` passes of the path, interleaved with passes of `WarmStepper.step` alone. Its ratio "
     "to the C warm step and the difference of the two Python medians (the Python overhead) are in the "
-    "next rows.",
+    "next rows; *Python only*: the thread CPU time of each with the foreign call replaced by a no-op "
+    "(the Python cost alone, which neither the C time nor other processes blur).",
     "- *C cold*: `<name>_solve_tip` from the default guess at every `cold_every`-th path configuration "
     "(fast_newton, the load ramp when the cold-start policy asks for it).",
     "- *vector batch*: `solve_batch` under the workspace sweep's load (0.02 N along -y on the innermost "
