@@ -26,6 +26,7 @@ before solving and is the ``path_s`` timeline of the Rerun log.
 from __future__ import annotations
 
 import csv
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -249,7 +250,7 @@ def follow_path(
             reasons = []
             if sign and previous.jacobian_det_sign and sign != previous.jacobian_det_sign:
                 reasons.append("det-sign-flip")
-            recent = [r for r in rates[-settings.jump_window :] if np.isfinite(r)]
+            recent = [r for r in rates[-settings.jump_window :] if math.isfinite(r)]  # floats: math is 10x faster
             # A jump is judged against the recent rate of change, so it needs a few reference
             # steps first (without them every first step's motion would look like a jump).
             if len(recent) >= min(3, settings.jump_window):
