@@ -123,17 +123,13 @@ int main(int argc, char **argv) {
 
   double z[NZ] = {0}, z_try[NZ], tip[3], tip_try[3], rot[9], res_norm, converged;
   double J[6 * NQ], C[36];
-  /* Initial shape: plain Newton from the zero guess does not reach the loaded shape, so ramp the
-     loads in (load continuation), each stage warm-started from the previous one. */
-  const int load_stages = 4;
-  for (int stage = 0; stage <= load_stages; ++stage) {
-    double w_stage[CTR_ROBOT_N_W];
-    for (int k = 0; k < CTR_ROBOT_N_W; ++k) w_stage[k] = w[k] * stage / load_stages;
-    SOLVE(&solve_ws, q, w_stage, z, z, tip, rot, &res_norm, &converged);
-    if (converged < 0.5) {
-      fprintf(stderr, "initial solve did not converge at load stage %d/%d (residual %g)\n", stage, load_stages, res_norm);
-      return 2;
-    }
+  /* Initial shape: the library's own cold solve. With the all-zero guess under a large load the
+     generated solve skips direct Newton and ramps the loads in from the unloaded robot (the same
+     cold-start policy as the Python solve, ShapeModel.load_number_function); its flag is checked. */
+  SOLVE(&solve_ws, q, w, z, z, tip, rot, &res_norm, &converged);
+  if (converged < 0.5) {
+    fprintf(stderr, "initial (cold) solve did not converge (residual %g)\n", res_norm);
+    return 2;
   }
   int status = 1;
   for (int step = 0; step <= MAX_STEPS; ++step) {

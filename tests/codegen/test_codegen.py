@@ -1,6 +1,7 @@
 """Generated C: same results as the Python solve, honest convergence flag, build cache, the C
 controller example."""
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -173,19 +174,26 @@ def test_settings_normalize_their_fields():
     assert hash(settings)  # the whole settings are the cache key of the generated Functions
 
 
-def test_c_controller_reaches_target(model, tmp_path):
+@pytest.mark.slow
+def test_c_controller_reaches_target(tmp_path):
+    """The example as a user builds and runs it: ``build.py`` with its defaults (Cosserat, 40 RK4
+    steps per segment), then ``resolved_rate`` from its default start (which the old 4-stage
+    ramp of the example could not solve). ``build.py`` runs in a subprocess that must import this
+    checkout, not whatever ctr_casadi is installed."""
+    model = cc.CosseratModel(cc.presets.table2())  # the example's model: build.py's defaults
     loads = cc.presets.table3_loads()
     target = model.solve(cc.Actuation(alpha=(0.3, 1.0, 1.6), beta=(0.105, 0.075, 0.065)), loads)
-    start = mild_actuation()
+    start = mild_actuation()  # resolved_rate.c's default start
     assert target.converged
     assert np.linalg.norm(target.tip_position - model.solve(start, loads).tip_position) > 0.02
+    environment = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
     built = subprocess.run(
-        [sys.executable, str(REPO / "examples" / "c" / "build.py"), "--out", str(tmp_path), "--steps", str(STEPS)],
-        capture_output=True, text=True, check=True,
+        [sys.executable, str(REPO / "examples" / "c" / "build.py"), "--out", str(tmp_path)],
+        capture_output=True, text=True, check=True, env=environment,
     )
     executable = built.stdout.strip().splitlines()[-1]
-    args = [f"{v:.17g}" for v in (*target.tip_position, *start.alpha, *start.beta)]
-    run = subprocess.run([executable, *args], capture_output=True, text=True, timeout=60)
+    run = subprocess.run([executable, *(f"{v:.17g}" for v in target.tip_position)], capture_output=True, text=True,
+                         timeout=300)
     assert run.returncode == 0, run.stdout + run.stderr
     steps = [line for line in run.stdout.splitlines() if line.startswith("step")]
     assert len(steps) > 3
