@@ -1,0 +1,124 @@
+"""One configuration of the cold-start study: the Python and the generated cold solve, each
+classified by status, and the reference they must both match, the slow fine-step load path.
+
+The statuses are those of ``ctr_casadi.numerics.status.SolveStatus`` (``sol.status`` when the
+solution carries one); the study adds its own checks on top of every solve that reports
+"CONVERGED":
+
+- ``UNSTABLE_BY_DET``: sign det(d residual / d z) at the solution differs from the unloaded
+  robot's at the same actuation (the study's own branch test, independent of the solver's);
+- ``OFF_PATH``: the tip is more than ``BRANCH_TOLERANCE`` from the end of the fine load path, i.e.
+  the solve reported another equilibrium than the one the robot reaches when the load is applied
+  slowly. A converged solve that lands elsewhere is a failure, not a success.
+
+The fine load path starts at the Python solve of the unloaded robot and applies the load in
+``steps`` equal increments, each a ``<name>_warm_step`` (chord steps from the previous root with
+the carried Jacobian). It is undecided (the case is counted, not judged) if a step fails, if a step
+needed the full re-solve (stage 2, which may jump), or if the det sign at its end differs from the
+unloaded one (a fold on the load path: the robot snaps under this load).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+import ctr_casadi as cc
+from ctr_casadi.numerics.stability import det_sign
+
+#: Tips farther apart than this [m] are different equilibria (converged solves agree to ~1e-12 m).
+BRANCH_TOLERANCE = 1e-6
+#: Load increments of the fine load path.
+FINE_STEPS = 400
+
+
+@dataclass
+class FinePath:
+    """The end of the fine load path, or why there is none."""
+
+    outcome: str
+    """"ok", "unloaded-failed", "step-failed", "re-solved" or "fold"."""
+    tip: np.ndarray | None = None
+    sign: int = 0
+    """sign det(d residual / d z) of the unloaded robot (0 if it did not converge)."""
+
+    @property
+    def decided(self) -> bool:
+        return self.outcome == "ok"
+
+
+def fine_load_path(model, generated, actuation: cc.Actuation, loads: cc.Loads, steps: int = FINE_STEPS) -> FinePath:
+    """The load applied in ``steps`` increments from the unloaded robot (module docstring)."""
+    q, w, p = model.encode(actuation, loads)
+    unloaded = model.solve(actuation, cc.Loads())
+    if not unloaded.converged:
+        return FinePath("unloaded-failed")
+    jacobian = model.shooting_jacobian_function
+    sign = det_sign(jacobian(unloaded.unknowns, q, np.zeros_like(w), p))
+    stepper = generated.stepper(cc.Loads(), guess=unloaded.unknowns)
+    for k in range(1, steps + 1):
+        step = stepper.step(q, w * (k / steps))
+        if not step.converged:
+            return FinePath("step-failed", sign=sign)
+        if step.stage == 2:
+            return FinePath("re-solved", sign=sign)
+    if det_sign(jacobian(step.z, q, w, p)) != sign:
+        return FinePath("fold", sign=sign)
+    return FinePath("ok", step.tip_position.copy(), sign)
+
+
+def status_name(solution: cc.Solution) -> str:
+    """The solve's own status: ``solution.status`` if it has one, else from ``converged`` and
+    the residual (``ITERATION_LIMIT`` or ``NON_FINITE``)."""
+    status = getattr(solution, "status", None)
+    if status is not None:
+        return status.name
+    if solution.converged:
+        return "CONVERGED"
+    finite = np.all(np.isfinite(solution.tip_position)) and np.isfinite(solution.residual_norm)
+    return "ITERATION_LIMIT" if finite else "NON_FINITE"
+
+
+def outcome(solution: cc.Solution, model, fine: FinePath) -> str:
+    """"ok", or the reason this solve fails: its status, ``UNSTABLE_BY_DET`` or ``OFF_PATH``."""
+    status = status_name(solution)
+    if status != "CONVERGED":
+        return status
+    q, w, p = model.encode(solution.actuation, solution.loads)
+    if fine.sign and det_sign(model.shooting_jacobian_function(solution.unknowns, q, w, p)) != fine.sign:
+        return "UNSTABLE_BY_DET"
+    if fine.decided and np.linalg.norm(solution.tip_position - fine.tip) > BRANCH_TOLERANCE:
+        return "OFF_PATH"
+    return "ok"
+
+
+def _distance(a, b) -> float:
+    return float(np.linalg.norm(a - b)) if a is not None and b is not None else float("nan")
+
+
+def check_configuration(model, generated, actuation: cc.Actuation, loads: cc.Loads,
+                        fine_steps: int = FINE_STEPS) -> dict:
+    """One row: the Python and generated cold solves of (actuation, loads), their statuses and
+    outcomes, the tips' distances to each other and to the fine load path, and the times."""
+    start = time.perf_counter()
+    python = model.solve(actuation, loads)
+    python_time = time.perf_counter() - start
+    start = time.perf_counter()
+    generated_solve = generated.solve(actuation, loads)
+    c_time = time.perf_counter() - start
+    fine = fine_load_path(model, generated, actuation, loads, fine_steps)
+    both = python.converged and generated_solve.converged
+    return {
+        "load_number": model.load_number(actuation, loads),
+        "python_status": status_name(python), "c_status": status_name(generated_solve),
+        "python_outcome": outcome(python, model, fine), "c_outcome": outcome(generated_solve, model, fine),
+        "fine_path": fine.outcome,
+        "tip_python_c_m": _distance(python.tip_position, generated_solve.tip_position) if both else float("nan"),
+        "python_to_fine_m": _distance(python.tip_position, fine.tip) if python.converged else float("nan"),
+        "c_to_fine_m": _distance(generated_solve.tip_position, fine.tip) if generated_solve.converged else float("nan"),
+        "python_reason": getattr(python, "reason", ""), "c_reason": getattr(generated_solve, "reason", ""),
+        "python_time_s": python_time, "c_time_s": c_time,
+        "alpha": " ".join(f"{v:.6f}" for v in actuation.alpha), "beta": " ".join(f"{v:.6f}" for v in actuation.beta),
+    }

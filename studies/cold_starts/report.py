@@ -1,0 +1,44 @@
+"""The cold-start study's summary table: one row per (robot, model)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+
+def _counts(values) -> str:
+    """"NAME n; NAME n" of the values that are not "ok" (most frequent first), or "none"."""
+    counter = Counter(v for v in values if v != "ok")
+    return "; ".join(f"{name} {n}" for name, n in counter.most_common()) or "none"
+
+
+def _percent(flags) -> float:
+    flags = np.asarray(list(flags), dtype=bool)
+    return 100.0 * flags.mean() if flags.size else float("nan")
+
+
+def summary_rows(rows: list) -> list:
+    """Per (robot, model): configurations; converged-and-stable (outcome "ok") % of the Python
+    and of the generated solves; status agreement %; the largest Python-C tip distance where both
+    converged; the failures of each by outcome; the fine load paths that decided nothing."""
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault((row["robot"], row["model"]), []).append(row)
+    table = []
+    for (robot, model), group in groups.items():
+        both = [r["tip_python_c_m"] for r in group if np.isfinite(r["tip_python_c_m"])]
+        table.append({
+            "robot": robot, "model": model, "configurations": len(group),
+            "python_ok_percent": _percent(r["python_outcome"] == "ok" for r in group),
+            "c_ok_percent": _percent(r["c_outcome"] == "ok" for r in group),
+            "status_agreement_percent": _percent(r["python_status"] == r["c_status"] for r in group),
+            "both_converged": len(both), "max_tip_python_c_m": max(both) if both else float("nan"),
+            "python_failures": _counts(r["python_outcome"] for r in group),
+            "c_failures": _counts(r["c_outcome"] for r in group),
+            "fine_path_undecided": _counts(r["fine_path"] for r in group),
+            "max_load_number": max(r["load_number"] for r in group),
+            "mean_python_time_s": float(np.mean([r["python_time_s"] for r in group])),
+            "mean_c_time_s": float(np.mean([r["c_time_s"] for r in group])),
+        })
+    return table

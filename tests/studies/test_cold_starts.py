@@ -1,0 +1,86 @@
+"""The cold-start study (``python -m studies.cold_starts.run``): its --quick run, and the checks
+that turn a converged solve into a failure (another branch than the fine load path, a det sign
+other than the unloaded robot's)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ctr_casadi as cc
+from studies.cold_starts import checks, run
+from studies.cold_starts.configurations import LOAD_CASES, configurations, study_robots
+from studies.common import read_csv
+
+pytestmark = pytest.mark.slow
+
+#: What a row's outcome may be: "ok", a SolveStatus name, or one of the study's own checks.
+OUTCOMES = {"ok", "CONVERGED", "ITERATION_LIMIT", "NON_FINITE", "UNSTABLE", "BRANCH_CHANGED", "INVALID_INPUT",
+            "UNSTABLE_BY_DET", "OFF_PATH"}
+
+
+def test_quick_run(tmp_path):
+    out = tmp_path / run.NAME
+    summary = run.main(["--quick", "--output", str(out), "--no-progress"])
+    for name in ("configurations.csv", "cold_starts.md", "walks.csv", "summary.json"):
+        assert (out / name).exists(), name
+    rows = read_csv(out / "configurations.csv")
+    assert {(r["robot"], r["model"]) for r in rows} == {(r, m) for r in ("table2", "table5") for m in ("pcs", "cosserat")}
+    assert {r["load_case"] for r in rows} == set(LOAD_CASES)
+    for row in rows:  # every solve is classified, every failure by a status or a named check
+        assert row["python_outcome"] in OUTCOMES - {"CONVERGED"} and row["c_outcome"] in OUTCOMES - {"CONVERGED"}
+        assert row["fine_path"] in {"ok", "unloaded-failed", "step-failed", "re-solved", "fold"}
+    for entry in summary["table"]:
+        assert entry["configurations"] == summary["counts_per_robot"][entry["model"]]
+        # where both converge, Python and C solved the same graph to the same root
+        assert entry["both_converged"] == 0 or entry["max_tip_python_c_m"] <= 1e-9
+    assert len(summary["walks"]) == 2
+    for walk in summary["walks"]:
+        # every step converged or was flagged, and no branch switch went unflagged
+        assert walk["converged_steps"] + walk["failed_steps"] == walk["steps"]
+        assert walk["failed_steps"] <= walk["flagged_steps"]
+        assert walk["silent_branch_switches"] == 0
+
+
+@pytest.fixture(scope="module")
+def table5_case():
+    robot = study_robots()["table5"]
+    model = cc.PCSModel(robot.robot, point_force_slots=0)
+    actuation, _, loads = configurations(robot, 1, seed=3)[0]
+    return model, actuation, loads
+
+
+def test_a_converged_solve_elsewhere_than_the_fine_path_is_a_failure(table5_case):
+    model, actuation, loads = table5_case
+    solution = model.solve(actuation, loads)
+    assert checks.status_name(solution) == "CONVERGED"
+    q, w, p = model.encode(actuation, loads)
+    sign = checks.det_sign(model.shooting_jacobian_function(solution.unknowns, q, w, p))
+    on_path = checks.FinePath("ok", solution.tip_position.copy(), sign)
+    assert checks.outcome(solution, model, on_path) == "ok"
+    moved = checks.FinePath("ok", solution.tip_position + [0.0, 0.0, 2 * checks.BRANCH_TOLERANCE], sign)
+    assert checks.outcome(solution, model, moved) == "OFF_PATH"
+    assert checks.outcome(solution, model, checks.FinePath("ok", solution.tip_position.copy(), -sign)) == "UNSTABLE_BY_DET"
+    # an undecided fine path judges nothing but the det sign
+    assert checks.outcome(solution, model, checks.FinePath("fold", sign=sign)) == "ok"
+
+
+def test_failures_are_classified_by_status(table5_case):
+    model, actuation, loads = table5_case
+    strict = cc.PCSModel(model.robot, point_force_slots=0, settings=cc.SolverSettings(max_iter=1, continuation=False))
+    failed = strict.solve(actuation, loads)
+    assert not failed.converged
+    assert checks.status_name(failed) in {"ITERATION_LIMIT", "NON_FINITE"}
+    assert checks.outcome(failed, model, checks.FinePath("fold")) == checks.status_name(failed)
+
+
+def test_configurations_are_valid_and_reproducible():
+    for robot in study_robots().values():
+        drawn = configurations(robot, 12, seed=5)
+        assert [c[0] for c in drawn] == [c[0] for c in configurations(robot, 12, seed=5)]
+        for actuation, case, loads in drawn:
+            actuation.validate_for(robot.robot)
+            loads.validate_for(robot.robot, actuation)
+            assert (loads.gravity is not None, loads.distributed_force is not None) == LOAD_CASES[case]
+            assert len(loads.tip_forces) == robot.robot.n_tubes
+        assert np.ptp([a.alpha[0] for a, _, _ in drawn]) > 1.0
