@@ -12,6 +12,7 @@ Jacobians and the optimization studies all evaluate this same Function.
 
 from __future__ import annotations
 
+import threading
 import time
 
 import casadi as ca
@@ -31,6 +32,9 @@ from .solution import Solution
 #: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
 #: the output grows with it (10 000 nodes per segment is already far past any accuracy need).
 MAX_NODES_PER_SEGMENT = 10_000
+
+#: Threads sharing a model share one ``NewtonSolver`` (its lock serializes the rootfinder calls).
+_SOLVER_LOCK = threading.Lock()
 
 
 #: Graph output of the models made of exact exponentials (PCS, PCC): the largest phi^2 [rad^2]
@@ -250,7 +254,9 @@ class ShapeModel:
     @property
     def solver(self) -> NewtonSolver:
         if self._solver is None:
-            self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
+            with _SOLVER_LOCK:
+                if self._solver is None:
+                    self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
         return self._solver
 
     # --- numeric inputs -------------------------------------------------------------------

@@ -7,6 +7,7 @@ residual at the returned unknowns and applies the one rule of ``convergence.py``
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -73,6 +74,9 @@ class NewtonSolver:
         self.settings = settings or SolverSettings()
         self.residual_function = residual_function
         self._jacobian_function = jacobian_function
+        # One rootfinder call at a time: CasADi's rootfinder is not safe to call from several
+        # threads at once (it crashed), and its stats() are those of the latest call.
+        self._lock = threading.Lock()
         self.rootfinder = ca.rootfinder(
             "newton_" + residual_function.name(),
             "newton",
@@ -94,8 +98,9 @@ class NewtonSolver:
 
     def _newton(self, z0, q, w, p):
         """(z, converged, residual norm, iterations) of one rootfinder call from z0."""
-        z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
-        iterations = int(self.rootfinder.stats()["iter_count"])
+        with self._lock:  # the call and its own stats, never another thread's
+            z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
+            iterations = int(self.rootfinder.stats()["iter_count"])
         norm = self._residual_norm(z, q, w, p)
         return z, is_converged(norm, self.settings.tolerance), norm, iterations
 
