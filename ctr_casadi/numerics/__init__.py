@@ -10,7 +10,8 @@ from .convergence import is_converged, residual_norm, symbolic_is_converged, sym
 from .lyapunov import LyapunovSettings, LyapunovSolver
 from .newton import NewtonSolver, SolveResult, SolverSettings
 from .stability import det_sign, stability_margin
+from .status import SolveStatus, status_expression, status_from_values
 
-__all__ = ["ContinuationRules", "LyapunovSettings", "LyapunovSolver", "NewtonSolver", "SolveResult", "SolverSettings",
-           "det_sign", "follow", "is_converged", "residual_norm", "stability_margin", "symbolic_is_converged",
-           "symbolic_residual_norm"]
+__all__ = ["ContinuationRules", "LyapunovSettings", "LyapunovSolver", "NewtonSolver", "SolveResult", "SolverSettings", "SolveStatus",
+           "det_sign", "follow", "is_converged", "residual_norm", "stability_margin", "status_expression",
+           "status_from_values", "symbolic_is_converged", "symbolic_residual_norm"]
