@@ -19,6 +19,7 @@ from .models.pcc import PCCModel
 from .models.pcs import PCSModel
 from .models.solution import Solution
 from .numerics.newton import SolverSettings
+from .numerics.status import SolveStatus
 
 __all__ = [
     "Actuation",
@@ -33,6 +34,7 @@ __all__ = [
     "Robot",
     "Solution",
     "SolverSettings",
+    "SolveStatus",
     "Tube",
     "codegen",
     "jacobians",

@@ -37,6 +37,7 @@ from ..description.loads import Loads
 from ..description.robot import Actuation, Robot
 from ..description.validation import count, flag, positive, setting, validate_fields
 from ..models.solution import Solution
+from ..numerics.status import SolveStatus
 
 #: ``follow_path`` shows a progress bar for paths longer than this (unless told otherwise).
 PROGRESS_MIN_STEPS = 100
@@ -238,10 +239,12 @@ def follow_path(
     for k, (actuation, load) in enumerate(zip(actuations, step_loads)):
         use_warm = warm is not None and (settings.warm_start or k == 0)
         solution = model.solve(actuation, load, guess=warm if use_warm else None)
-        margin, sign = model.stability(solution) if settings.stability and solution.converged else (float("nan"), 0)
+        # An UNSTABLE solution is a root too: its margin and sign are what shows the snap.
+        root = solution.status in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE)
+        margin, sign = model.stability(solution) if settings.stability and root else (float("nan"), 0)
         step = PathStep(index=k, path_s=float(s[k]), solution=solution, stability_margin=margin,
                         jacobian_det_sign=sign, warm_started=bool(use_warm))
-        if previous is not None and solution.converged:
+        if previous is not None and root:
             jump = float(np.max(np.abs(solution.unknowns - previous.solution.unknowns))) if solution.unknowns.size else 0.0
             step.unknowns_jump = jump
             ds = float(s[k] - previous.path_s)

@@ -23,7 +23,7 @@ from ..description.validation import integer
 from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
-from ..numerics.stability import det_sign, stability_margin
+from ..numerics.stability import det_sign, judge, stability_margin
 from .physics import PHI_MAX
 from .sampling import sample_between_nodes
 from .solution import Solution
@@ -94,6 +94,9 @@ class ShapeModel:
     #: Backbone points per node interval in a Solution (``models.sampling``); the node spacing of
     #: a model decides how many a smooth drawing needs.
     default_samples_per_piece = 1
+    #: sign det(d residual / d z) of the untwisted, unloaded robot (the stable reference branch);
+    #: a root with the other sign is UNSTABLE (tests/models/test_status.py checks it).
+    reference_det_sign = 1
 
     def __init__(self, robot: Robot, point_force_slots: int = 2, settings: SolverSettings | None = None,
                  samples_per_piece: int | None = None):
@@ -253,7 +256,6 @@ class ShapeModel:
             self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
         return self._solver
 
-    # --- numeric inputs -------------------------------------------------------------------
     def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):
         """Validate and encode (actuation, loads, design) as numeric (q, w, p)."""
         robot = self.robot if robot is None else robot
@@ -323,7 +325,6 @@ class ShapeModel:
         q[:n] = q[0]
         return q
 
-    # --- solve ----------------------------------------------------------------------------
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
         """Solve the shape for one actuation and load (``robot`` overrides the design)."""
         q, w, p = self.encode(actuation, loads, robot)
@@ -334,14 +335,20 @@ class ShapeModel:
         start = time.perf_counter()
         result = self.solver.solve(
             q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
-            unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold,
+            unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold, reference_sign=self.reference_det_sign,
         )
+        residual_ok = result.converged or result.residual_norm <= self.settings.tolerance
+        judged = self.judge(result.unknowns, q, w, p, residual_ok, result.continuation_failed)
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
-            result.unknowns, q, w, p, converged=result.converged, residual_norm=result.residual_norm,
+            result.unknowns, q, w, p, converged=judged["status"].converged, residual_norm=result.residual_norm,
             iterations=result.iterations, strategy=result.strategy, solve_time_s=elapsed,
-            actuation=actuation, loads=loads,
+            actuation=actuation, loads=loads, **judged,
         )
+
+    def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:
+        """{status, stable, stability_margin} of unknowns z (``numerics.stability.judge``)."""
+        return judge(self.shooting_jacobian_function, self.reference_det_sign, z, q, w, p, residual_ok, continuation_failed)
 
     def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
         """Evaluate the graph at unknowns ``z`` and package the result."""

@@ -97,7 +97,7 @@ class PCCModel(ShapeModel):
         start = time.perf_counter()
         solution = self.solution_from_unknowns(
             np.zeros(0), q, w, p, converged=True, residual_norm=0.0, iterations=0,
-            strategy="closed-form", actuation=actuation, loads=loads,
+            strategy="closed-form", stable=True, stability_margin=float("inf"), actuation=actuation, loads=loads,
         )
         solution.solve_time_s = time.perf_counter() - start
         return solution

@@ -292,9 +292,10 @@ class PCSModel(ShapeModel):
         z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
         start = time.perf_counter()
         result = self.lyapunov_solver.solve(q, w, p, z0)
+        judged = self.judge(result.unknowns, q, w, p, result.converged)
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
-            result.unknowns, q, w, p, converged=result.converged, residual_norm=result.residual_norm,
+            result.unknowns, q, w, p, converged=judged["status"].converged, residual_norm=result.residual_norm,
             iterations=result.iterations, strategy=result.strategy, solve_time_s=elapsed,
-            actuation=actuation, loads=loads,
+            actuation=actuation, loads=loads, **judged,
         )

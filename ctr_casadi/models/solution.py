@@ -8,6 +8,8 @@ from typing import Callable
 
 import numpy as np
 
+from ..numerics.status import SolveStatus
+
 #: The ``Solution`` fields read off the state matrix (one row per backbone node).
 STATE_FIELDS = ("backbone", "arc_length", "frames", "twist_angle", "torsion", "corners")
 
@@ -34,10 +36,11 @@ class Solution:
     torsion: np.ndarray
     """(N, n) torsion tau_i(s) of each tube [1/m] (frozen past its tip)."""
     converged: bool
-    """True only if the final residual is finite and meets the solver's stopping rule: Newton
-    (default) max-abs residual <= ``SolverSettings.tolerance``; the paper's Lyapunov loop its own
-    rule (``LyapunovSettings``: distal torsion error and corner fixed point), so a converged
-    Lyapunov solve can have a larger ``residual_norm`` than a Newton one."""
+    """``status is SolveStatus.CONVERGED`` (set from ``status`` after construction). Converged
+    means: the final residual is finite and meets the solver's stopping rule (Newton: max-abs
+    residual <= ``SolverSettings.tolerance``; the paper's Lyapunov loop its own rule, so a converged
+    Lyapunov solve can have a larger ``residual_norm``) and, where the stability was computed, the
+    equilibrium is stable (``stable``)."""
     residual_norm: float
     """Max-abs residual of the final unknowns [1/m]."""
     iterations: int
@@ -62,6 +65,28 @@ class Solution:
     compliance: np.ndarray | None = None
     """(6, 6) exact d(tip position, tip rotation vector)/d(force on tube 0's tip, tip moment),
     or None if not computed."""
+    status: SolveStatus | None = None
+    """Why the solve ended (``ctr_casadi.numerics.status.SolveStatus``; ``reason`` says it in one
+    line). None at construction means: derived from ``converged`` and ``residual_norm``."""
+    stable: bool | None = None
+    """True if det(d residual / d z) at the unknowns has the sign of the untwisted, unloaded robot's
+    (the stable reference branch); None if not computed (see the README: a local test only)."""
+    stability_margin: float = float("nan")
+    """Smallest singular value of d residual / d z at the unknowns (-> 0 at a fold, where the
+    robot snaps); nan if not computed, inf for a model without unknowns."""
+
+    def __post_init__(self):
+        if self.status is None:
+            finite = bool(np.isfinite(self.residual_norm))
+            self.status = (SolveStatus.CONVERGED if self.converged
+                           else SolveStatus.ITERATION_LIMIT if finite else SolveStatus.NON_FINITE)
+        self.status = SolveStatus(int(self.status))
+        self.converged = self.status is SolveStatus.CONVERGED
+
+    @property
+    def reason(self) -> str:
+        """One line: why the solve ended (``status.reason``)."""
+        return self.status.reason
 
     @property
     def tip_tangent(self) -> np.ndarray:
@@ -85,6 +110,10 @@ class Solution:
             "tip_position": clean(self.tip_position),
             "tip_rotation": clean(self.tip_rotation),
             "converged": bool(self.converged),
+            "status": self.status.name,
+            "reason": self.reason,
+            "stable": None if self.stable is None else bool(self.stable),
+            "stability_margin": clean(self.stability_margin),
             "residual_norm": clean(self.residual_norm),
             "iterations": int(self.iterations),
             "strategy": self.strategy,

@@ -61,6 +61,8 @@ class SolveResult:
     residual_norm: float
     iterations: int
     strategy: str
+    continuation_failed: bool = False
+    """A load or rotation continuation ran and did not reach the real problem."""
 
 
 class NewtonSolver:
@@ -122,7 +124,7 @@ class NewtonSolver:
         return result.unknowns, result.completed, result.iterations
 
     def solve(self, q, w, p, z0, easy_q=None, follow_load: bool = False, unloaded_w=None,
-              cold_guess=None) -> SolveResult:
+              cold_guess=None, reference_sign: int | None = None) -> SolveResult:
         """Solve ``residual(z, q, w, p) = 0`` from the guess ``z0``.
 
         On failure (and with ``settings.continuation``) the solve is continued: from the robot
@@ -132,7 +134,9 @@ class NewtonSolver:
         These easier problems start from ``cold_guess``, not from ``z0``: a warm guess for the loaded
         problem is a poor one for the unloaded robot. ``follow_load`` skips the direct attempt (cold
         starts under large loads, where Newton from the zero guess can converge to an unstable,
-        looped equilibrium).
+        looped equilibrium). With ``reference_sign``, a direct Newton root of a loaded problem
+        counts only if its det(d residual / d z) has that sign (the stable branch); otherwise the
+        load continuation runs (an unloaded root is returned whatever its sign: the caller judges it).
 
         A failed solve returns, of the unknowns it tried, those with the smallest finite residual
         of the real problem (never a diverged, non-finite iterate), with ``converged=False``.
@@ -145,7 +149,7 @@ class NewtonSolver:
         candidates = [z0]
         if not follow_load:
             z, ok, norm, iterations = self._newton(z0, q, w, p)
-            if ok:
+            if ok and (reference_sign is None or not loaded or self._det_sign(z, q, w, p) == reference_sign):
                 return SolveResult(z, True, norm, iterations, "newton")
             candidates.append(z)
             if not self.settings.continuation:
@@ -178,10 +182,10 @@ class NewtonSolver:
             if ok_cont and ok:
                 return SolveResult(z_final, True, norm_final, iterations, "+".join(steps) + "-continuation")
             candidates += [z_cont, z_final]
-        return self._failed(candidates, q, w, p, iterations)
+        return self._failed(candidates, q, w, p, iterations, continued=True)
 
-    def _failed(self, candidates, q, w, p, iterations) -> SolveResult:
+    def _failed(self, candidates, q, w, p, iterations, continued: bool = False) -> SolveResult:
         """The tried unknowns with the smallest finite residual of the real problem."""
         scored = [(self._residual_norm(z, q, w, p), k) for k, z in enumerate(candidates) if np.all(np.isfinite(z))]
         norm, best = min(scored)
-        return SolveResult(np.array(candidates[best]), False, norm, iterations, "failed")
+        return SolveResult(np.array(candidates[best]), False, norm, iterations, "failed", continued)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .status import status_from_values
+
 
 def det_sign(jacobian) -> int:
     """sign(det J) from an LU factorization: +1, -1, or 0 (singular or non-finite); +1 for a
@@ -27,3 +29,22 @@ def stability_margin(jacobian) -> float:
     if not np.all(np.isfinite(J)):
         return float("nan")
     return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+
+def judge(jacobian_function, reference_sign: int, z, q, w, p, residual_ok: bool,
+          continuation_failed: bool = False) -> dict:
+    """{status, stable, stability_margin} of unknowns z of residual(z, q, w, p): the Jacobian
+    ``jacobian_function(z, q, w, p)`` at z gives the margin and the det sign; ``stable`` is
+    sign == ``reference_sign``; ``residual_ok``: z passed the solver's convergence rule;
+    ``continuation_failed``: a continuation ran and did not reach the real problem."""
+    z = np.asarray(z, dtype=float).ravel()
+    finite = bool(np.all(np.isfinite(z)))
+    if finite and z.size:
+        jac = np.asarray(jacobian_function(z, q, w, p), dtype=float)
+        margin, sign = stability_margin(jac), det_sign(jac)
+    else:
+        margin, sign = (float("inf"), 1) if finite else (float("nan"), 0)
+    stable = bool(sign == reference_sign)
+    status = status_from_values(residual_ok=bool(residual_ok), finite=finite, sign_ok=stable,
+                                ramp_failed=bool(continuation_failed) and not residual_ok)
+    return {"status": status, "stable": stable, "stability_margin": float(margin)}

@@ -139,9 +139,11 @@ def test_cold_start_onto_the_unstable_branch_flips_the_determinant():
     cold = cc.follow_path(model, actuations, settings=cc.PathSettings(warm_start=False))
     warm = cc.follow_path(model, actuations)
     # at alpha = pi the zero guess converges to the symmetric equilibrium (tip in the x-z plane),
-    # which is not the stable one the warm-started sweep reaches (mirror pair, tip off the plane)
+    # which is not the stable one the warm-started sweep reaches (mirror pair, tip off the plane):
+    # a root, reported UNSTABLE, never converged
     at_pi_cold, at_pi_warm = cold.steps[-1], warm.steps[-1]
-    assert at_pi_cold.solution.converged and at_pi_warm.solution.converged
+    assert at_pi_cold.solution.status is cc.SolveStatus.UNSTABLE and not at_pi_cold.solution.converged
+    assert at_pi_warm.solution.converged and at_pi_warm.solution.stable
     assert abs(at_pi_cold.solution.tip_position[1]) < 1e-9
     assert abs(at_pi_warm.solution.tip_position[1]) > 0.005
     assert at_pi_cold.jacobian_det_sign == -at_pi_warm.jacobian_det_sign
@@ -157,3 +159,15 @@ def test_no_snap_is_flagged_before_there_is_a_reference_rate(table5):
     assert all(step.solution.converged for step in result.steps)
     assert all(step.jacobian_det_sign == result.steps[0].jacobian_det_sign for step in result.steps)
     assert not any(step.snap for step in result.steps)
+
+
+@pytest.mark.parametrize("fy", [0.0, 0.02, 0.2])
+def test_symmetric_fork_is_not_reported_converged(fy):
+    """Issue 13 item 4: at alpha = (pi/2, -pi/2) the cold solve lands on the symmetric shape, whose
+    det sign (-1) is not the stable reference's: status UNSTABLE, stable False, never converged."""
+    model = cc.CosseratModel(snap_robot(), steps_per_segment=10)
+    solution = model.solve(cc.Actuation((math.pi / 2, -math.pi / 2), (0.2, 0.2)), cc.Loads(tip_forces={0: (0.0, fy, 0.0)}))
+    assert solution.status is cc.SolveStatus.UNSTABLE
+    assert not solution.converged and solution.stable is False
+    assert model.stability(solution)[1] == -model.reference_det_sign
+    assert solution.stability_margin > 0 and "unstable" in solution.reason

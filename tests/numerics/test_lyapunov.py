@@ -53,10 +53,12 @@ def test_paper_criterion_stops_below_the_torsion_threshold(table2, position_tole
 def test_converged_loop_is_an_equilibrium_of_the_shooting_formulation(paper_model, shooting_model, table2, demo_actuation,
                                                                        table3_loads):
     """Under the full Table 3 load the loop (from the paper's PCC start) may settle on another
-    equilibrium than continuation-Newton; whatever it reaches must solve the same equations."""
+    equilibrium than continuation-Newton (an unstable one: status UNSTABLE, not converged);
+    whatever root it reaches must solve the same equations."""
     actuation, loads = demo_actuation, table3_loads
     loop = paper_model.solve(actuation, loads, solver="lyapunov")
-    assert loop.converged
+    assert loop.status in (cc.SolveStatus.CONVERGED, cc.SolveStatus.UNSTABLE)
+    assert loop.converged == (loop.status is cc.SolveStatus.CONVERGED) and loop.converged == loop.stable
     q, w, p = paper_model.encode(actuation, loads)
     states = np.asarray(paper_model.graph.call({"z": loop.unknowns, "q": q, "w": w, "p": p})["states"])
     ei_total = sum(t.bending_stiffness for t in table2.tubes)
