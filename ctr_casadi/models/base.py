@@ -20,6 +20,7 @@ import numpy as np
 from ..description.loads import Loads
 from ..description.robot import Actuation, Robot
 from ..description.validation import integer
+from ..layout.validity import check_encoded
 from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
@@ -268,7 +269,9 @@ class ShapeModel:
             raise ValueError(f"loads must be a ctr_casadi.Loads or None, got {type(loads).__name__}")
         actuation.validate_for(robot)
         loads.validate_for(robot, actuation)
-        return actuation.q, self.load_layout.encode(loads), robot.design_vector()
+        q, w, p = actuation.q, self.load_layout.encode(loads), robot.design_vector()
+        check_encoded(q, w, p, self.n_tubes, self.point_force_slots)  # the generated code's rules
+        return q, w, p
 
     def unloaded_load_vector(self, loads: Loads | None) -> np.ndarray:
         """The load vector with every force and moment zeroed but the point-force locations kept
