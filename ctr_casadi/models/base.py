@@ -231,16 +231,13 @@ class ShapeModel:
             outputs, names = graph.call(args), graph.name_out()
             if residual_only:
                 outputs, names = outputs[:1], names[:1]
-            cache[key] = ca.Function(
-                self.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs, graph.name_in(), names,
-                {"max_num_dir": int(derivative_directions)},
-            )
+            cache[key] = ca.Function(self.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs,
+                                     graph.name_in(), names, {"max_num_dir": int(derivative_directions)})
         return cache[key]
 
     def stability(self, solution: Solution, robot: Robot | None = None) -> tuple[float, int]:
-        """(smallest singular value, sign of the determinant) of the shooting Jacobian
-        d residual / d z at a solution. The margin goes to 0 and the sign flips at a snap.
-        A model without unknowns (PCC) has margin inf and sign +1."""
+        """(smallest singular value, det sign) of d residual / d z at a solution: the margin goes to 0
+        and the sign flips at a snap. A model without unknowns (PCC) has margin inf and sign +1."""
         if not isinstance(solution, Solution):
             raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
         q, w, p = self.encode(solution.actuation, solution.loads, robot)
