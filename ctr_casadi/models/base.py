@@ -12,7 +12,6 @@ Jacobians and the optimization studies all evaluate this same Function.
 
 from __future__ import annotations
 
-import threading
 import time
 
 import casadi as ca
@@ -24,7 +23,7 @@ from ..description.validation import integer
 from ..layout.validity import check_encoded
 from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
-from ..numerics.newton import NewtonSolver, SolverSettings
+from ..numerics.newton import SOLVER_BUILD_LOCK, NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, judge, stability_margin
 from .physics import PHI_MAX
 from .sampling import sample_between_nodes
@@ -33,9 +32,6 @@ from .solution import Solution
 #: Upper bound on RK4 steps / pieces per segment: the graph returns the state at every node, so
 #: the output grows with it (10 000 nodes per segment is already far past any accuracy need).
 MAX_NODES_PER_SEGMENT = 10_000
-
-#: Threads sharing a model share one ``NewtonSolver`` (its lock serializes the rootfinder calls).
-_SOLVER_LOCK = threading.Lock()
 
 
 #: Graph output of the models made of exact exponentials (PCS, PCC): the largest phi^2 [rad^2]
@@ -254,10 +250,9 @@ class ShapeModel:
 
     @property
     def solver(self) -> NewtonSolver:
-        if self._solver is None:
-            with _SOLVER_LOCK:
-                if self._solver is None:
-                    self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
+        with SOLVER_BUILD_LOCK:  # threads sharing a model share one solver (and its rootfinder lock)
+            if self._solver is None:
+                self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
         return self._solver
 
     def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):

@@ -19,6 +19,11 @@ from .convergence import is_converged, residual_norm
 from .stability import det_sign
 
 
+#: Held while a model builds its one ``NewtonSolver`` (``ShapeModel.solver``), so that threads
+#: sharing a model never build two.
+SOLVER_BUILD_LOCK = threading.Lock()
+
+
 @dataclass(frozen=True)
 class SolverSettings:
     """Settings of the Newton solve and of its continuation fallback."""
