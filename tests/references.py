@@ -181,3 +181,24 @@ def stepped_cantilever_compliance(sections) -> np.ndarray:
         c[1, 1] += (b - a) / ei
     c[1, 0] = c[0, 1]
     return c
+
+
+def base_moment_balance(model, solution, robot, actuation, loads) -> tuple[float, float]:
+    """(|m(0) - M|, its bound) at a converged ``solution`` under point loads only (tip forces and a
+    tip moment): M = the tip moment + sum of r(l_i) x F_i over the tube tips, the moment of the
+    applied loads about the base (global balance of the exposed robot; m(0) from the graph's state
+    matrix). The bound is 1e-9 of |M| plus what a residual at the tolerance allows: the residuals
+    are curvatures, so tolerance x the sum of the bending stiffnesses (x 10)."""
+    assert not loads.point_forces and loads.distributed_force is None and loads.gravity is None
+    q, w, p = model.encode(actuation, loads)
+    states = np.asarray(model.graph.call({"z": solution.unknowns, "q": q, "w": w, "p": p})["states"])
+    s, position = states[model.state_layout.arc_length].ravel(), states[model.state_layout.position].T
+    moment = np.zeros(3) if loads.tip_moment is None else np.array(loads.tip_moment, dtype=float)
+    tips = actuation.tip_arc_lengths(robot)
+    for tube, force in loads.tip_forces.items():
+        k = int(np.argmin(np.abs(s - tips[tube])))
+        assert abs(s[k] - tips[tube]) <= 1e-12  # every tube tip is a node
+        moment += np.cross(position[k], force)
+    stiffness = sum(t.bending_stiffness for t in robot.tubes)
+    bound = 1e-9 * np.linalg.norm(moment) + 10 * stiffness * model.settings.tolerance
+    return float(np.linalg.norm(states[model.state_layout.moment, 0] - moment)), float(bound)
