@@ -14,8 +14,9 @@ configuration; they are checked vectorized, by the rules of ``Actuation.validate
 * a ``ShapeModel``: CasADi's virtual machine maps the solve Function (``Function.map``, threads),
   each configuration from its guess (default: the model's default guess).
 
-Every row reports its own ``converged`` flag (max|residual| <= tolerance at the returned z, and
-finite); nothing is hidden.
+Every row reports its own ``status`` (``SolveStatus``) and ``converged`` flag (status CONVERGED:
+max|residual| <= tolerance at the returned z, finite, det sign of the stable branch); nothing is
+hidden.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen import CodegenSettings, GeneratedModel, solve_functions
+from ..codegen.solve import solve_settings
 from ..description.loads import Loads
 from ..description.robot import Actuation, validate_actuations
 from ..models.base import ShapeModel
@@ -47,7 +49,7 @@ class BatchResult:
     residual_norm: np.ndarray
     """(K,) max-abs residual at the result [1/m]."""
     converged: np.ndarray
-    """(K,) bool: residual <= tolerance and finite."""
+    """(K,) bool: ``status == CONVERGED`` (residual <= tolerance, finite, stable branch)."""
     solve_time_s: float
     """Wall time of the solves [s] (the chain and the cold re-solves, or the mapped call);
     validation and ordering are in ``timings``."""
@@ -58,6 +60,10 @@ class BatchResult:
     from its guess, or cold because its load number is above ``ChainSettings.max_load_number``)."""
     chord_steps: np.ndarray | None = None
     """(K,) int: chord steps of the returning stage (-1 where none: stages 2, 3, -1)."""
+    status: np.ndarray | None = None
+    """(K,) int: the ``SolveStatus`` code of each row (``ctr_casadi.numerics.status``)."""
+    invalid_input_bits: np.ndarray | None = None
+    """(K,) int: the ``layout.validity.InvalidInput`` bits of each row (0: valid)."""
     method: str = "map"
     """"chain" (generated warm-step chain), "guesses" (generated solve from each guess) or "map"
     (CasADi virtual machine)."""
@@ -150,9 +156,11 @@ def guess_array(guesses, K: int, n_z: int) -> np.ndarray | None:
 _MAP_CACHE_ATTRIBUTE = "_batch_map_cache"
 
 
-def _mapped(owner, function: ca.Function, size: int, threads: int) -> ca.Function:
+def _mapped(owner, function: ca.Function, settings: CodegenSettings, size: int, threads: int) -> ca.Function:
+    """``function.map(size, "thread", threads)``, cached on ``owner`` per solve settings (every
+    solve Function of a model has the same name: the name alone would reuse another settings' map)."""
     cache = owner.__dict__.setdefault(_MAP_CACHE_ATTRIBUTE, {})
-    key = (function.name(), size, threads)
+    key = (solve_settings(settings), function.name(), size, threads)
     if key not in cache:
         cache[key] = function.map(size, "thread", threads)
     return cache[key]
@@ -167,13 +175,15 @@ def map_solve(model: ShapeModel, Q, W, guesses, threads: int, settings: CodegenS
     if guesses is None:
         guesses = np.array([model.default_guess(q, columns_w[:, k], p) for k, q in enumerate(Q)]).reshape(K, -1)
     args = [Q.T, columns_w] + ([] if settings.specialize else [np.tile(p[:, None], (1, K))]) + [guesses.T]
-    z, position, rotation, norm, converged = _mapped(model, function, K, threads).call(args)
+    named = dict(zip(function.name_out(), _mapped(model, function, settings, K, threads).call(args)))
+    z, position, rotation, norm = (named[k] for k in ("z", "tip_position", "tip_rotation", "residual_norm"))
     out = result_arrays(K, model.n_unknowns)
     out["z"][:] = np.asarray(z).T.reshape(K, -1)
     out["tip_position"][:] = np.asarray(position).T
     out["tip_rotation"][:] = np.asarray(rotation).reshape(3, K, 3).transpose(1, 2, 0).reshape(K, 9)
     out["residual_norm"][:] = np.asarray(norm).ravel()
-    out["converged"][:] = np.asarray(converged).ravel()
+    for name in ("converged", "status", "invalid_input_bits"):
+        out[name][:] = np.asarray(named[name]).ravel()
     out["stage"][:] = out["chord_steps"][:] = -1
     return out
 
@@ -231,5 +241,6 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
         tip_rotation=np.ascontiguousarray(out["tip_rotation"].reshape(K, 3, 3).transpose(0, 2, 1)),
         residual_norm=out["residual_norm"], converged=out["converged"] > 0.5, stage=out["stage"].astype(int),
         chord_steps=out["chord_steps"].astype(int), method=method, timings=timings,
+        status=out["status"].astype(int), invalid_input_bits=out["invalid_input_bits"].astype(int),
         solve_time_s=elapsed - timings.get("ordering_s", 0.0),
     )

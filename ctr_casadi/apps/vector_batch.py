@@ -82,7 +82,7 @@ def tip_solves(generated: GeneratedModel, rows: np.ndarray, Q, W, guesses, out: 
     model, p = generated.model, generated.design_vector
     slot = {name: solve.index_in(name) for name in solve.name_in}
     o = {name: solve.index_out(name) for name in solve.name_out}
-    vectors, scalars = ("z", "tip_position", "tip_rotation"), ("residual_norm", "converged")
+    vectors, scalars = ("z", "tip_position", "tip_rotation"), ("residual_norm", "converged", "status", "invalid_input_bits")
 
     def work(part):
         workspace = solve.workspace()

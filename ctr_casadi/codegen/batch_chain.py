@@ -19,13 +19,14 @@ from dataclasses import replace
 import casadi as ca
 
 from ..models.base import ShapeModel
+from ..numerics.status import SolveStatus
 from .settings import CodegenSettings
 from .solve import design_input, function_prefix, short_circuit, signature
 from .warm_step import warm_step_function
 
 #: Outputs of ``<name>_batch_chain``: the carry after the block, then one column per configuration.
 BATCH_CHAIN_OUTPUTS = ("z_last", "J_last", "z", "tip_position", "tip_rotation", "residual_norm", "stage",
-                       "chord_steps", "converged")
+                       "chord_steps", "converged", "status", "invalid_input_bits")
 
 
 def _chain_step(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
@@ -44,7 +45,9 @@ def _chain_step(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
     ok = out["converged"]
     chained = [ca.if_else(ok, out["z"], z0), ca.if_else(ok, out["jacobian"], J0),
                *(out[name] for name in BATCH_CHAIN_OUTPUTS[2:])]
-    skipped = [z0, J0, z0, ca.DM.zeros(3), ca.DM.zeros(3, 3), ca.DM(ca.inf), ca.DM(-1), ca.DM(-1), ca.DM(0)]
+    # skipped: not solved here (the caller solves the row cold), status ITERATION_LIMIT (no iteration)
+    skipped = [z0, J0, z0, ca.DM.zeros(3), ca.DM.zeros(3, 3), ca.DM(ca.inf), ca.DM(-1), ca.DM(-1), ca.DM(0),
+               ca.DM(int(SolveStatus.ITERATION_LIMIT)), ca.DM(0)]
     heavy = model.load_number_function(q, w, design_input(model, settings, p)) > limit
     names = (prefix + "_batch_skip_switch", prefix + "_batch_warm", prefix + "_batch_skip")
     switch = short_circuit(names, inputs, chained, skipped, "skipped")

@@ -18,7 +18,9 @@ from string import Template
 import casadi as ca
 
 from ..description.robot import TUBE_PARAMETERS
+from ..layout.validity import header_lines as validity_header_lines
 from ..models.base import ShapeModel
+from ..numerics.status import header_lines as status_header_lines
 from .settings import CodegenSettings
 
 _TEMPLATES = resources.files(__package__) / "templates"
@@ -66,6 +68,8 @@ def _fields(model: ShapeModel, prefix: str, settings: CodegenSettings) -> dict:
         "design": ", ".join(f"{v:.17g}" for v in model.robot.design_vector()),
         "p_arg": "" if settings.specialize else "const double *p, ",
         "set_p": "" if settings.specialize else "  ws->arg[i++] = p;\n",
+        "status_defines": "\n".join(status_header_lines(prefix)),
+        "validity_defines": "\n".join(validity_header_lines(prefix)),
         **_load_offsets(model),
     }
 

@@ -24,6 +24,7 @@ from ..description.loads import Loads
 from ..description.robot import Actuation, Robot, validate_actuations
 from ..models.base import ShapeModel
 from ..models.solution import LazySolution, Solution
+from ..numerics.status import SolveStatus
 from .build import Build
 from .ctypes_api import CompiledFunction, Workspace
 from .settings import CodegenSettings
@@ -31,7 +32,7 @@ from .stepper import WarmStepper
 
 #: Outputs of ``<name>_solve`` that are not model extras.
 _SOLVE_OUTPUTS = ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
-                  "load_continuation")
+                  "load_continuation", "status", "invalid_input_bits")
 
 
 class TipSolve(NamedTuple):
@@ -42,6 +43,8 @@ class TipSolve(NamedTuple):
     tip_rotation: np.ndarray
     residual_norm: float
     converged: bool
+    status: SolveStatus = SolveStatus.CONVERGED
+    invalid_input_bits: int = 0
 
 
 @dataclass
@@ -139,8 +142,9 @@ class GeneratedModel:
         read).
 
         ``iterations`` is -1: fast_newton does not report its iteration count. The generated
-        fallback is the fixed load ramp (``CodegenSettings.load_continuation_stages``); a failed
-        solve comes back with ``converged=False`` and strategy "failed".
+        fallback is the adaptive load ramp (``codegen.ramp``); ``status`` is the generated one
+        (``stable`` from it, ``stability_margin`` nan: not computed in C); a failed solve comes
+        back with ``converged=False`` and strategy "failed".
         """
         q, w, p, z0 = self._inputs(actuation, loads, guess, robot)
         start = time.perf_counter()
@@ -148,6 +152,7 @@ class GeneratedModel:
         elapsed = time.perf_counter() - start
         out = dict(zip(workspace.function.name_out, workspace.outputs))
         converged = bool(out["converged"][0] > 0.5)
+        status = SolveStatus(int(out["status"][0]))
         strategy = "fast-newton+load-continuation" if out["load_continuation"][0] > 0.5 else "fast-newton"
         # The state matrix's nonzeros, copied now and scattered into the matrix only when read.
         states, pattern = out["states"].copy(), workspace.function.sparsity_out[workspace.function.index_out("states")]
@@ -155,7 +160,8 @@ class GeneratedModel:
         return LazySolution.deferred(
             lambda: pattern.dense(states), self.model.state_fields, model=self.model.name,
             tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),
-            converged=converged, residual_norm=float(out["residual_norm"][0]), iterations=-1,
+            converged=converged, status=status, residual_norm=float(out["residual_norm"][0]), iterations=-1,
+            stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
             unknowns=out["z"].copy(), strategy=strategy if converged else "failed", solve_time_s=elapsed,
             actuation=actuation, loads=loads, extras=extras)
 
@@ -172,7 +178,8 @@ class GeneratedModel:
         workspace = self.evaluate("solve_tip", q=q, w=w, p=self._design, z0=z0)
         out = dict(zip(workspace.function.name_out, workspace.outputs))
         return TipSolve(out["z"].copy(), out["tip_position"].copy(), np.array(workspace.out("tip_rotation")),
-                        float(out["residual_norm"][0]), bool(out["converged"][0] > 0.5))
+                        float(out["residual_norm"][0]), bool(out["converged"][0] > 0.5),
+                        SolveStatus(int(out["status"][0])), int(out["invalid_input_bits"][0]))
 
     def tip_jacobians(self, solution: Solution, robot: Robot | None = None):
         """(jacobian_actuation 6x2n, compliance 6x6) from the generated C; fills ``solution``."""

@@ -44,9 +44,19 @@ class CodegenSettings:
     ``-O3 -fPIC -shared``."""
     compiler: str | None = setting(None, optional(text()))
     """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
-    load_continuation_stages: int = setting(32, count(0))
-    """If the first fast_newton solve fails, solve again from the guess with the forces ramped in
-    over this many stages (0: no fallback). Only failed solves pay for it."""
+    load_continuation_stages: int = setting(64, count(0))
+    """If the first fast_newton solve fails (or lands on the unstable branch under load), solve the
+    unloaded robot and follow the load with the adaptive ramp (``codegen.ramp``: step halving on a
+    failed stage, the Python continuation's acceptance rules) of at most this many stage solves
+    (0: no fallback). Only failed solves pay for it; the C size does not grow with it (a loop)."""
+    continuation_steps: int = setting(4, count(1))
+    """First ramp step = 1 / this (``SolverSettings.continuation_steps``)."""
+    corrector_max_iter: int = setting(6, count(1))
+    """A ramp stage counts only if fast_newton converges within this many iterations
+    (``SolverSettings.corrector_max_iter``)."""
+    min_continuation_step: float = setting(1e-3, number(0.0, 1.0, low_open=True))
+    """The ramp fails (status BRANCH_CHANGED) once its step is below this fraction of the load
+    (``SolverSettings.min_continuation_step``)."""
     cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
     """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
     (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and

@@ -24,30 +24,38 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..layout.validity import validity_function
 from ..models.base import ShapeModel
 from ..numerics.convergence import symbolic_is_converged, symbolic_residual_norm
+from ..numerics.status import SolveStatus, status_expression
+from .det_sign import det_sign
+from .ramp import ramp_function, root_test
 from .settings import CodegenSettings
 
 #: Outputs of ``<name>_solve_tip`` (what batches and controllers need).
-SOLVE_TIP_OUTPUTS = ("z", "tip_position", "tip_rotation", "residual_norm", "converged")
+SOLVE_TIP_OUTPUTS = ("z", "tip_position", "tip_rotation", "residual_norm", "converged", "status", "invalid_input_bits")
 #: Graph outputs the solve returns under their own names (the others are model extras).
 _GRAPH_OUTPUTS = ("residual", "tip_position", "tip_rotation", "states")
 
 
 # --- pieces the solve and the warm step share ---------------------------------------------
-def rootfinder(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
-    """The fast_newton rootfinder on the model's residual (one per model and tolerance, max_iter,
-    derivative directions: the solve and the warm step share it, and so share its C)."""
+def rootfinder(model: ShapeModel, settings: CodegenSettings, max_iter: int | None = None) -> ca.Function:
+    """The fast_newton rootfinder on the model's residual (one per model and tolerance, max_iter
+    (default ``settings.max_iter``), derivative directions: the solve and the warm step share it,
+    and so share its C)."""
     cache = model.__dict__.setdefault("_codegen_rootfinders", {})
-    key = (settings.tolerance, settings.max_iter, settings.derivative_directions)
+    max_iter = settings.max_iter if max_iter is None else int(max_iter)
+    key = (settings.tolerance, max_iter, settings.derivative_directions)
     if key not in cache:
+        # one name per iteration count: the solve and its ramp's corrector sit in one C file
+        suffix = "" if max_iter == CodegenSettings().max_iter else f"_{max_iter}"
         cache[key] = ca.rootfinder(
-            model.name + "_fast_newton",
+            model.name + "_fast_newton" + suffix,
             "fast_newton",
             model.graph_with_directions(settings.derivative_directions, residual_only=True),
             # abstolStep = 0: stop on the residual only, the same criterion as the Python solver.
             # error_on_fail=False: in the virtual machine a failed solve must come back flagged, as in C.
-            {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": settings.max_iter, "error_on_fail": False},
+            {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": max_iter, "error_on_fail": False},
         )
     return cache[key]
 
@@ -109,64 +117,80 @@ def outputs_at(model: ShapeModel, tolerance: float, z, q, w, p) -> list:
     return [z, outputs["tip_position"], outputs["tip_rotation"], backbone, outputs["states"], *extras, norm, converged]
 
 
-def _load_ramp(model: ShapeModel, settings: CodegenSettings, z, q, w, p):
-    """fast_newton along a fixed ramp of the forces from z, unloaded first; returns (final root,
-    every intermediate stage converged, det sign of d residual / d z the same at the final root
-    as at the unloaded one).
+def _unloaded(model: ShapeModel, w):
+    """w with every force, moment and acceleration zeroed (the point-force locations kept)."""
+    return w * ca.DM(1.0 - model.load_layout.force_mask())
 
-    A fixed ramp has no step control, so it can jump to another equilibrium branch. As in the
-    Python continuation, the result counts only if every stage converged and the sign of
-    det(d residual / d z) at the final root is the one at the unloaded root (the sign flips at a
-    fold or on a jump between branches)."""
+
+def _judged(model: ShapeModel, settings: CodegenSettings, z, q, w, p, ramp_failed=0) -> list:
+    """``outputs_at`` z with ``converged`` replaced by (converged, status): the det sign of the
+    Jacobian at z (a factorization, ``det_sign``) against ``model.reference_det_sign``."""
+    outputs = outputs_at(model, settings.tolerance, z, q, w, p)
+    *rest, norm, residual_ok = outputs
+    jacobian = rootfinder(model, settings).get_function("jac_g_x")(z, q, w, p)[0]
+    sign_ok = det_sign(jacobian) == model.reference_det_sign
+    status = status_expression(0, norm < ca.inf, residual_ok, sign_ok, ramp_failed)
+    return [*rest, norm, status == int(SolveStatus.CONVERGED), status]
+
+
+def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+    """The fallback: fast_newton on the unloaded robot from z0, the adaptive load ramp
+    (``codegen.ramp``) from its root if it converged (short-circuit), fast_newton at the full
+    load; ``_judged`` outputs, BRANCH_CHANGED where the unloaded solve or the ramp failed."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
-    residual_nd = model.graph_with_directions(settings.derivative_directions, residual_only=True)
-    J = ca.SX.sym("J", model.n_unknowns, model.n_unknowns)
-    det_sign = ca.Function(model.name + "_det_sign", [J], [ca.sign(ca.det(J))], {"cse": True})
-    # Forces, moments and accelerations scale with the stage; where the point forces act does not.
-    keep_forces = model.load_layout.force_mask()
-    stages = settings.load_continuation_stages
-    stages_ok = ca.MX(1)
-    for k in range(0, stages + 1):  # k = 0: the unloaded robot first
-        w_k = w * ca.DM(keep_forces * (k / stages) + (1.0 - keep_forces))
-        z = solve(z, q, w_k, p)
-        if k == 0:
-            jacobian_0, residual_k = jacobian_and_residual(z, q, w_k, p)
-            sign_0 = det_sign(ca.densify(jacobian_0))
-        elif k < stages:
-            residual_k = residual_nd(z, q, w_k, p)
-        else:
-            break  # the final stage is judged by the caller, at the full load
-        stages_ok = ca.logic_and(stages_ok, symbolic_is_converged(symbolic_residual_norm(residual_k, z),
-                                                                  settings.tolerance))
-    sign_final = det_sign(ca.densify(jacobian_and_residual(z, q, w, p)[0]))
-    return z, stages_ok, sign_0 * sign_final > 0
+    w_free = _unloaded(model, w)
+    z_free = solve(z0, q, w_free, p)
+    free_ok, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
+    corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
+    ramp = ramp_function(model, settings, corrector, jacobian_and_residual)
+    inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
+              ca.MX.sym("p", p.sparsity())]
+    z_end, reached, _ = ramp(inputs[0], inputs[1], _unloaded(model, inputs[2]), inputs[2], inputs[3])
+    names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
+    switch = short_circuit(names, inputs, [z_end, reached], [inputs[0], ca.MX(0)], "start")
+    z_end, reached = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0))
+    z_final = solve(z_end, q, w, p)
+    return _judged(model, settings, z_final, q, w, p, ramp_failed=ca.logic_not(ca.logic_and(free_ok, reached)))
 
 
 def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
-    """fast_newton from z0, then (if it failed, or on a cold start under a large load) the load
-    ramp from z0; returns ``output_names`` + [load_continuation]. The ramp is a short-circuiting
-    conditional, so a converged first solve pays nothing for it."""
-    first = outputs_at(model, settings.tolerance, rootfinder(model, settings)(z0, q, w, p), q, w, p)
+    """fast_newton from z0, then (if it failed, if it found a loaded root on the unstable branch,
+    or on a cold start under a large load) the load ramp; returns ``output_names`` +
+    [load_continuation, status]. The ramp is a short-circuiting conditional, so a converged first
+    solve pays nothing for it. The same policy as the Python solve."""
+    first = _judged(model, settings, rootfinder(model, settings)(z0, q, w, p), q, w, p)
     if not settings.load_continuation_stages:
-        return [*first, ca.MX(0)]
+        return [*first[:-1], ca.MX(0), first[-1]]
     inputs = solve_inputs(model.graph)
-    z, stages_ok, same_sign = _load_ramp(model, settings, *inputs)
-    final = outputs_at(model, settings.tolerance, z, *inputs[1:])
-    final[-1] = ca.logic_and(stages_ok, ca.logic_and(same_sign, final[-1]))
+    final = _load_ramp(model, settings, *inputs)
     names = (model.name + "_fallback", model.name + "_load_continuation", model.name + "_keep")
-    switch = short_circuit(names, inputs, final + [ca.MX(1)], first, "first", keep_extra=(ca.MX(0),))
+    run = final[:-1] + [ca.MX(1), final[-1]]
+    switch = _fallback_switch(names, inputs, run, first)
     # Cold start under a large load: follow the load instead of trusting direct Newton (the
     # same policy as the Python solve, with the same load number Function).
     cold = ca.norm_inf(z0) == 0 if z0.numel() else ca.MX(1)
     heavy = model.load_number_function(q, w, p) > settings.cold_start_load_number
-    use_first = ca.logic_and(first[-1], ca.logic_not(ca.logic_and(cold, heavy)))
+    loaded = ca.norm_inf(w - _unloaded(model, w)) > 0
+    stable_enough = ca.logic_or(first[-1] == int(SolveStatus.CONVERGED),
+                                ca.logic_and(ca.logic_not(loaded), first[-1] == int(SolveStatus.UNSTABLE)))
+    use_first = ca.logic_and(stable_enough, ca.logic_not(ca.logic_and(cold, heavy)))
     return list(switch(use_first, z0, q, w, p, *first))
+
+
+def _fallback_switch(names, inputs, run, first) -> ca.Function:
+    """``switch(use_first, *inputs, *first)``: ``first`` (+ load_continuation 0, its status last)
+    if use_first, else ``run`` (the fallback, computed only then)."""
+    switch_name, run_name, keep_name = names
+    held = [ca.MX.sym(f"first_{k}", v.sparsity()) for k, v in enumerate(first)]
+    fallback = ca.Function(run_name, [*inputs, *held], list(run))
+    keep = ca.Function(keep_name, [*inputs, *held], held[:-1] + [ca.MX(0), held[-1]])
+    return ca.Function.conditional(switch_name, [fallback], keep)
 
 
 def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
     """Chord Newton first (one Jacobian at the guess, then residual-only steps with it); if that
-    misses the tolerance, ``_newton_then_ramp`` from z0 (short-circuit). Same outputs."""
+    misses the tolerance or the stable branch, ``_newton_then_ramp`` from z0 (short-circuit)."""
     residual_nd = model.graph_with_directions(settings.derivative_directions, residual_only=True)
     inputs = solve_inputs(model.graph)
     newton = ca.Function(model.name + "_newton_path", list(inputs), _newton_then_ramp(model, settings, *inputs))
@@ -175,16 +199,17 @@ def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p
     z = z0 - ca.solve(jacobian0, residual0)
     for _ in range(settings.chord_iterations - 1):
         z = z - ca.solve(jacobian0, residual_nd(z, q, w, p))
-    chord = outputs_at(model, settings.tolerance, z, q, w, p)
+    chord = _judged(model, settings, z, q, w, p)
     names = (model.name + "_chord_switch", model.name + "_chord_fallback", model.name + "_chord_keep")
-    switch = short_circuit(names, inputs, newton(*inputs), chord, "chord", keep_extra=(ca.MX(0),))
-    return list(switch(chord[-1], z0, q, w, p, *chord))
+    switch = _fallback_switch(names, inputs, newton(*inputs), chord)
+    return list(switch(chord[-2], z0, q, w, p, *chord))
 
 
 #: The ``CodegenSettings`` fields the solve Functions depend on (the others choose roles,
 #: configure the warm step or the compiler).
 SOLVE_FIELDS = ("tolerance", "max_iter", "specialize", "load_continuation_stages", "cold_start_load_number",
-                "chord_iterations", "derivative_directions")
+                "chord_iterations", "derivative_directions", "continuation_steps", "corrector_max_iter",
+                "min_continuation_step")
 
 
 def solve_settings(settings: CodegenSettings) -> CodegenSettings:
@@ -193,11 +218,36 @@ def solve_settings(settings: CodegenSettings) -> CodegenSettings:
     return CodegenSettings(**{name: getattr(settings, name) for name in SOLVE_FIELDS})
 
 
+def _invalid_outputs(outputs: list, z0, names: list) -> list:
+    """What an invalid input returns: the guess as z, NaN everywhere else, residual_norm inf,
+    converged 0, load_continuation / stage / chord_steps 0 or -1, status INVALID_INPUT (nothing
+    is solved)."""
+    fixed = {"z": z0, "residual_norm": ca.MX(ca.inf), "converged": ca.MX(0), "load_continuation": ca.MX(0),
+             "stage": ca.MX(-1), "chord_steps": ca.MX(-1), "status": ca.MX(int(SolveStatus.INVALID_INPUT))}
+    return [fixed[name] if name in fixed else ca.MX(ca.DM.nan(v.sparsity())) for name, v in zip(names, outputs)]
+
+
+def _validated(model: ShapeModel, settings: CodegenSettings, result: list, names: list, z0, q, w, p, p_sym,
+               *more, label: str = "solve"):
+    """``result`` (a function of z0, q, w, p_sym and ``more``) behind the one validator: computed
+    only if ``layout.validity`` finds nothing wrong with (q, w, p), else ``_invalid_outputs``.
+    Returns (outputs, invalid_input_bits)."""
+    bits = validity_function(model.n_tubes, model.point_force_slots)(q, w, p)
+    args = [z0, q, w, p_sym, *more]
+    prefix = f"{function_prefix(model, settings)}_{label}"
+    valid = ca.Function(prefix + "_valid_inputs", args, result)
+    invalid = ca.Function(prefix + "_invalid_inputs", args, _invalid_outputs(result, z0, names))
+    switch = ca.Function.conditional(prefix + "_validity_switch", [valid], invalid)
+    # called with the design the graph gets (constants when specialized: no free p)
+    return list(switch(bits != 0, z0, q, w, p, *more)), bits
+
+
 def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) -> dict[str, ca.Function]:
     """The fast_newton solve Functions of ``model`` (cached on the model per ``solve_settings``).
 
     Returns {"solve": ..., "solve_tip": ...}; with ``settings.specialize`` their inputs are
-    (q, w, z0), else (q, w, p, z0).
+    (q, w, z0), else (q, w, p, z0). Both end with ``status`` (``numerics.status.SolveStatus``) and
+    ``invalid_input_bits`` (``layout.validity.InvalidInput``).
     """
     settings = solve_settings(settings or CodegenSettings())
     cache = model.__dict__.setdefault("_codegen_solve_functions", {})
@@ -205,14 +255,14 @@ def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) 
         z0, q, w, p_sym = solve_inputs(model.graph)
         p = design_input(model, settings, p_sym)
         path = _chord_then_newton if settings.chord_iterations else _newton_then_ramp
-        *result, continued = path(model, settings, z0, q, w, p)
+        names = output_names(model.graph) + ["load_continuation", "status"]
+        result, bits = _validated(model, settings, path(model, settings, z0, q, w, p), names, z0, q, w, p, p_sym)
         inputs, in_names = signature(settings, q, w, p_sym, z0=z0)
-        names = output_names(model.graph)
+        names, result = names + ["invalid_input_bits"], result + [bits]
         prefix = function_prefix(model, settings)
         named = dict(zip(names, result))
         cache[settings] = {
-            "solve": ca.Function(prefix + "_solve", inputs, result + [continued], in_names,
-                                 names + ["load_continuation"]),
+            "solve": ca.Function(prefix + "_solve", inputs, result, in_names, names),
             "solve_tip": ca.Function(prefix + "_solve_tip", inputs, [named[k] for k in SOLVE_TIP_OUTPUTS], in_names,
                                      list(SOLVE_TIP_OUTPUTS)),
         }

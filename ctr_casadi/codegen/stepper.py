@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..models.solution import LazySolution
+from ..numerics.status import SolveStatus
 from .ctypes_api import CompiledFunction, pointer_tables
 
 
@@ -38,6 +39,8 @@ class WarmStep(NamedTuple):
     """Max-abs residual at ``z`` [1/m]."""
     chord_steps: int
     """Chord steps of the stage that returned (-1 for stage 2)."""
+    status: SolveStatus = SolveStatus.CONVERGED
+    """Why the step ended (``converged`` is ``status is CONVERGED``)."""
 
 
 class WarmStepper:
@@ -76,7 +79,8 @@ class WarmStepper:
             self._calls.append((arg, res, (ctypes.addressof(arg), ctypes.addressof(res), ws.iw.ctypes.data,
                                            ws.w.ctypes.data, ws.mem)))
             self._views.append(self._output_views(own))
-        self._scalars = [tuple(own[f.index_out(name)] for name in ("converged", "stage", "residual_norm", "chord_steps"))
+        self._scalars = [tuple(own[f.index_out(name)] for name in ("converged", "stage", "residual_norm", "chord_steps",
+                                                                 "status"))
                          for own in self._sets]
         self._o_z, self._o_J = o_z, o_J
         self._eval = f.eval
@@ -112,15 +116,16 @@ class WarmStepper:
         if self._eval(*self._calls[k][2]):
             raise RuntimeError(f"{self.function.symbol} returned a nonzero status")
         self._current = k
-        converged, stage, norm, chord = self._scalars[k]
-        return WarmStep(*self._views[k], bool(converged[0] > 0.5), int(stage[0]), float(norm[0]), int(chord[0]))
+        converged, stage, norm, chord, status = self._scalars[k]
+        return WarmStep(*self._views[k], bool(converged[0] > 0.5), int(stage[0]), float(norm[0]), int(chord[0]),
+                        SolveStatus(int(status[0])))
 
     @property
     def latest(self) -> WarmStep:
         """The latest step's result (views, as ``step`` returns them)."""
-        converged, stage, norm, chord = self._scalars[self._current]
+        converged, stage, norm, chord, status = self._scalars[self._current]
         return WarmStep(*self._views[self._current], bool(converged[0] > 0.5), int(stage[0]), float(norm[0]),
-                        int(chord[0]))
+                        int(chord[0]), SolveStatus(int(status[0])))
 
     def solution(self, actuation=None, loads=None) -> LazySolution:
         """The latest step as a ``Solution`` (a ``LazySolution``): z and the tip pose copied now,
@@ -135,6 +140,7 @@ class WarmStepper:
             graph_states(self._graph, z=z, q=q, w=w, p=self._p), self._model.state_fields, model=self._model.name,
             tip_position=latest.tip_position.copy(), tip_rotation=np.array(latest.tip_rotation),
             converged=latest.converged, residual_norm=latest.residual_norm, iterations=-1, unknowns=z,
+            status=latest.status,
             strategy=f"warm-step-{latest.stage}" if latest.converged else "failed", actuation=actuation, loads=loads)
 
 

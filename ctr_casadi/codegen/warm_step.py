@@ -14,11 +14,13 @@ import casadi as ca
 
 from ..models.base import ShapeModel
 from .settings import CodegenSettings
-from .solve import (design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature,
+from ..numerics.status import SolveStatus, status_expression
+from .det_sign import det_sign
+from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature,
                     solve_functions)
 
 WARM_STEP_OUTPUTS = ("z", "tip_position", "tip_rotation", "jacobian", "residual_norm", "chord_steps", "stage",
-                     "converged")
+                     "converged", "status", "invalid_input_bits")
 
 
 def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = None) -> ca.Function:
@@ -89,8 +91,10 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
             Hy = H @ (residual - r_prev)
             H = H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy)
         # The matrix to carry on: J itself unless a secant update changed H.
-        done = [z, outputs["tip_position"], outputs["tip_rotation"], invert(H) if updated else J, norm,
-                ca.MX(level), ca.MX(stage), ok]
+        carried = invert(H) if updated else J
+        status = status_expression(0, norm < ca.inf, ok, det_sign(carried) == model.reference_det_sign)
+        done = [z, outputs["tip_position"], outputs["tip_rotation"], carried, norm, ca.MX(level), ca.MX(stage),
+                status == int(SolveStatus.CONVERGED), status]
         more = _stage_symbols(model)
         label = f"{model.name}_warm_s{stage}_l{level}"
         switch = short_circuit((label, label + "_on", label + "_keep"), more, following(*more), done, "out")
@@ -106,10 +110,10 @@ def _full_solve_stage(model: ShapeModel, settings: CodegenSettings, jacobian_and
     newton_tip = solve_functions(model, replace(settings, specialize=False, chord_iterations=0))["solve_tip"]
     inputs = _stage_symbols(model)
     z, q, w, p, z0, H, J, dz, r = inputs
-    z_n, tip_n, rotation_n, norm_n, ok_n = newton_tip(q, w, p, z0)
+    z_n, tip_n, rotation_n, norm_n, ok_n, status_n, _ = newton_tip(q, w, p, z0)
     jacobian_n = ca.densify(jacobian_and_residual(z_n, q, w, p)[0])
     return ca.Function(model.name + "_warm_newton", inputs,
-                       [z_n, tip_n, rotation_n, jacobian_n, norm_n, ca.MX(-1), ca.MX(2), ok_n])
+                       [z_n, tip_n, rotation_n, jacobian_n, norm_n, ca.MX(-1), ca.MX(2), ok_n, status_n])
 
 
 def _refresh_stage(model: ShapeModel, chain: ca.Function, jacobian_and_residual, invert: ca.Function) -> ca.Function:
@@ -136,7 +140,11 @@ def _build_warm_step(model: ShapeModel, settings: CodegenSettings) -> ca.Functio
     J0 = ca.MX.sym("J0", n_z, n_z)
     p = design_input(model, settings, p_sym)
     n_r = model.graph.sparsity_out(0).nnz()
-    out = first_chain(z0, q, w, p, z0, invert(J0), J0, ca.DM.zeros(n_z), ca.DM.zeros(n_r))
+    names = list(WARM_STEP_OUTPUTS[:-1])
+    step = ca.Function(f"{model.name}_warm{settings.warm_chord_iterations}_chain", [z0, q, w, p_sym, J0],
+                       list(first_chain(z0, q, w, p, z0, invert(J0), J0, ca.DM.zeros(n_z), ca.DM.zeros(n_r))))
+    out, bits = _validated(model, settings, list(step(z0, q, w, p_sym, J0)), names, z0, q, w, p, p_sym, J0,
+                           label=f"warm{settings.warm_chord_iterations}")
     inputs, in_names = signature(settings, q, w, p_sym, z0=z0, J0=J0)
-    return ca.Function(function_prefix(model, settings) + "_warm_step", inputs, list(out), in_names,
+    return ca.Function(function_prefix(model, settings) + "_warm_step", inputs, out + [bits], in_names,
                        list(WARM_STEP_OUTPUTS))

@@ -76,7 +76,10 @@ class Solution:
     robot snaps); nan if not computed, inf for a model without unknowns."""
 
     def __post_init__(self):
-        if self.status is None:
+        # converged=False vetoes a CONVERGED status (e.g. dataclasses.replace(s, converged=False));
+        # any other status makes converged False
+        unconverged = self.status is None or (self.status == SolveStatus.CONVERGED and not self.converged)
+        if unconverged:
             finite = bool(np.isfinite(self.residual_norm))
             self.status = (SolveStatus.CONVERGED if self.converged
                            else SolveStatus.ITERATION_LIMIT if finite else SolveStatus.NON_FINITE)

@@ -30,10 +30,10 @@
 #define MAX_HALVINGS 12
 
 #if CTR_ROBOT_SPECIALIZED
-#define SOLVE(ws, q, w, zg, z, p, R, r, c) ctr_robot_solve_step(ws, q, w, zg, z, p, R, r, c)
+#define SOLVE(ws, q, w, zg, z, p, R, r, c) ctr_robot_solve_step(ws, q, w, zg, z, p, R, r, c, NULL, NULL)
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, z, J, C)
 #else
-#define SOLVE(ws, q, w, zg, z, p, R, r, c) ctr_robot_solve_step(ws, q, w, ctr_robot_design, zg, z, p, R, r, c)
+#define SOLVE(ws, q, w, zg, z, p, R, r, c) ctr_robot_solve_step(ws, q, w, ctr_robot_design, zg, z, p, R, r, c, NULL, NULL)
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, ctr_robot_design, z, J, C)
 #endif
 

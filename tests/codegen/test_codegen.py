@@ -10,6 +10,9 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings, build_hash, solve_functions
+from ctr_casadi.numerics.continuation import ContinuationRules, follow
+from ctr_casadi.numerics.convergence import is_converged, residual_norm
+from ctr_casadi.numerics.status import status_from_values
 
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
@@ -73,7 +76,7 @@ def test_converged_flag_reports_failure(model):
     # One Newton iteration from the zero guess cannot reach the tolerance: the flag must say so.
     solve = solve_functions(model, CodegenSettings(max_iter=1))["solve_tip"]
     q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
-    z, _, _, norm, converged = solve(q, w, p, np.zeros(model.n_unknowns))
+    z, _, _, norm, converged, *_ = solve(q, w, p, np.zeros(model.n_unknowns))
     assert float(converged) == 0.0
     assert float(norm) > 1e-9
     # Plain Newton from zero does not reach the loaded shape in 30 iterations either (Python
@@ -82,7 +85,7 @@ def test_converged_flag_reports_failure(model):
     assert float(plain(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
     # ... the fallback's load continuation does, and the reported norm is the graph's residual.
     solve = solve_functions(model, CodegenSettings())["solve_tip"]
-    z, _, _, norm, converged = solve(q, w, p, np.zeros(model.n_unknowns))
+    z, _, _, norm, converged, *_ = solve(q, w, p, np.zeros(model.n_unknowns))
     assert float(converged) == 1.0
     residual = np.asarray(model.residual_function(z, q, w, p)).ravel()
     assert float(norm) == pytest.approx(np.max(np.abs(residual)), rel=0, abs=1e-15)
@@ -209,7 +212,7 @@ def test_chord_variant_agrees_to_the_tolerance(model):
     for chord in (1, 4):  # 1 step misses the tolerance and falls back to fast_newton
         solve = solve_functions(model, CodegenSettings(chord_iterations=chord))["solve_tip"]
         q, w, p = model.encode(nearby, loads)
-        z, tip, _, norm, converged = solve(q, w, p, python.unknowns)
+        z, tip, _, norm, converged, *_ = solve(q, w, p, python.unknowns)
         assert float(converged) == 1.0 and float(norm) <= 1e-9
         np.testing.assert_allclose(np.asarray(tip).ravel(), reference.tip_position, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="chord_iterations"):
@@ -324,36 +327,46 @@ def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
     np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("stages", [1, 8])
-def test_fallback_flag_is_residual_and_branch_test(model, stages):
-    # Where the fallback ran: converged == (every ramp stage converged, the final residual is
-    # <= tol, and sign det(d residual / d z) at the final root equals the one at the unloaded
-    # stage-0 root). The stages are recomputed with the same fast_newton Function (same iterates).
+@pytest.mark.parametrize("stages", [1, 64])
+def test_fallback_is_the_python_continuation(model, stages):
+    # Where the fallback ran, the generated ramp is ``numerics.continuation.follow`` (the Python
+    # continuation's step control and acceptance rules) with the generated fast_newton Functions
+    # as corrector and ``load_continuation_stages`` as its solve budget: the same stages are
+    # accepted, so the same root and the same status (BRANCH_CHANGED where the ramp fell short).
     settings = CodegenSettings(load_continuation_stages=stages)
     solve = solve_functions(model, settings)["solve"]
-    rootfinder = cc.codegen.rootfinder(model, settings)
+    newton = cc.codegen.rootfinder(model, settings)
+    corrector = cc.codegen.rootfinder(model, settings, max_iter=settings.corrector_max_iter)
+    rules = ContinuationRules(settings.continuation_steps, settings.corrector_max_iter, stages,
+                              settings.min_continuation_step)
     loads = cc.presets.table3_loads()
-    keep = model.load_layout.force_mask()  # forces scale with the stage, slot positions s do not
     actuations = ACTUATIONS + [cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
                                             beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
     fallbacks = 0
+
+    def correct(z, q, w):
+        z = np.asarray(corrector(z, q, w, p)).ravel()
+        norm = residual_norm(model.residual_function(z, q, w, p), z)
+        return z, is_converged(norm, settings.tolerance), norm, 0
+
     for actuation in actuations:
         q, w, p = model.encode(actuation, loads)
         named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p)])))
         if float(named["load_continuation"]) != 1.0:
             continue
         fallbacks += 1
-        z, stages_ok = model.default_guess(q, w, p), True
-        for k in range(stages + 1):
-            w_k = w * (keep * k / stages + 1.0 - keep)
-            z = np.asarray(rootfinder(z, q, w_k, p)).ravel()
-            residual = np.asarray(model.residual_function(z, q, w_k, p)).ravel()
-            stages_ok &= bool(np.all(np.isfinite(z)) and np.abs(residual).max() <= settings.tolerance)
-            if k == 0:
-                sign_0 = det_sign(model, z, q, w_k, p)
-        np.testing.assert_array_equal(np.asarray(named["z"]).ravel(), z)
-        expected = stages_ok and sign_0 == det_sign(model, z, q, w, p) != 0
-        assert float(named["converged"]) == float(expected)
+        w_free = model.unloaded_load_vector(loads)
+        z_free = np.asarray(newton(model.default_guess(q, w, p), q, w_free, p)).ravel()
+        assert is_converged(residual_norm(model.residual_function(z_free, q, w_free, p), z_free), settings.tolerance)
+        path = follow(correct, lambda z, q_, w_: det_sign(model, z, q_, w_, p), z_free, (q, w_free), (q, w), rules)
+        z = np.asarray(newton(path.unknowns, q, w, p)).ravel()
+        np.testing.assert_allclose(np.asarray(named["z"]).ravel(), z, rtol=0, atol=1e-10)
+        norm = residual_norm(model.residual_function(z, q, w, p), z)
+        expected = status_from_values(residual_ok=is_converged(norm, settings.tolerance), finite=bool(np.isfinite(norm)),
+                                      sign_ok=det_sign(model, z, q, w, p) == model.reference_det_sign,
+                                      ramp_failed=not path.completed)
+        assert int(named["status"]) == int(expected)
+        assert float(named["converged"]) == float(expected is cc.SolveStatus.CONVERGED)
     assert fallbacks >= 2
 
 
@@ -372,8 +385,15 @@ def test_cold_start_under_a_large_load_follows_the_load(build_dir):
     cold = generated.solve(actuation, loads)
     assert cold.converged and cold.strategy == "fast-newton+load-continuation"
     np.testing.assert_allclose(cold.tip_position, python.tip_position, atol=1e-9)
-    # Without the policy the direct attempt "converges" to a different shape: what the policy is for.
+    # Without the policy the direct attempt reaches a root on another branch: the branch test
+    # (det sign of the shooting Jacobian) says UNSTABLE, and with the fallback on it follows the load.
+    q, w, p = model.encode(actuation, loads)
+    z0 = model.default_guess(q, w, p)
+    bare = solve_functions(model, CodegenSettings(cold_start_load_number=float("inf"), load_continuation_stages=0))
+    direct = dict(zip(bare["solve_tip"].name_out(), bare["solve_tip"].call([q, w, p, z0])))
+    assert float(direct["residual_norm"]) <= 1e-9 and int(direct["status"]) == cc.SolveStatus.UNSTABLE
+    assert np.linalg.norm(np.asarray(direct["tip_position"]).ravel() - python.tip_position) > 1e-3
     trusting = cc.codegen.generate(model, build_dir, settings=CodegenSettings(cold_start_load_number=float("inf")))
-    direct = trusting.solve(actuation, loads)
-    assert direct.converged and direct.strategy == "fast-newton"
-    assert np.linalg.norm(direct.tip_position - python.tip_position) > 1e-3
+    followed = trusting.solve(actuation, loads)
+    assert followed.converged and followed.strategy == "fast-newton+load-continuation"
+    np.testing.assert_allclose(followed.tip_position, python.tip_position, atol=1e-9)

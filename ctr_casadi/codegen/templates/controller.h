@@ -9,8 +9,9 @@ ${p_line}
  *   z  [${n_z}]  unknowns; pass the previous step's z as the guess (warm start)
  *
  * ${prefix}_solve_tip: fast_newton (tolerance ${tolerance}, max_iter ${max_iter}) then
- * the residual re-evaluated at the result; *converged is 1 only if max|residual| <= tolerance and
- * everything is finite. ALWAYS check it: fast_newton itself never reports failure.
+ * the residual re-evaluated at the result; *converged is 1 only if max|residual| <= tolerance,
+ * everything is finite and det(dr/dz) has the stable branch's sign; *status says why not
+ * (${PREFIX}_STATUS_*). ALWAYS check it: fast_newton itself never reports failure.
  * ${prefix}_tip_jacobians: at a converged z, J (6 x 2n, rows: tip position, tip rotation vector
  * in the base frame; columns: q) and the compliance C (6 x 6, columns: force on the innermost tube's
  * tip, tip moment). Both column-major.
@@ -38,6 +39,11 @@ ${p_line}
 #define ${PREFIX}_P(i, j) (${p_width} * (i) + (j))
 /* the design vector of the robot the library was generated for */
 static const double ${prefix}_design[${n_p}] = {${design}};
+/* Every solving function returns status (a double holding one of these; converged is
+ * status == ${PREFIX}_STATUS_CONVERGED) and invalid_input_bits (a double holding an OR of these;
+ * nonzero means status ${PREFIX}_STATUS_INVALID_INPUT and nothing was solved). */
+${status_defines}
+${validity_defines}
 
 /* Work memory of one generated function (one per thread). */
 typedef struct {

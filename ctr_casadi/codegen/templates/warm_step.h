@@ -2,15 +2,17 @@
    call: chord (Broyden-updated) steps with J_guess first, then with a fresh Jacobian, then the
    full solve; pass the returned J_out (and z_out) to the next call. On the first call pass
    J_guess = zeros: it only costs the fallback. stage (0, 1, 2) says which ran. Outputs must not
-   alias inputs (CasADi reads inputs while writing outputs). ALWAYS check *converged. */
+   alias inputs (CasADi reads inputs while writing outputs). ALWAYS check *converged (or *status:
+   ${PREFIX}_STATUS_*; invalid_input_bits: ${PREFIX}_INVALID_*). */
 static inline int ${prefix}_warm_step_call(${prefix}_workspace *ws, const double *q, const double *w,
     ${p_arg}const double *z_guess, const double *J_guess, double *z_out, double *tip_position,
     double *tip_rotation, double *J_out, double *residual_norm, double *chord_steps, double *stage,
-    double *converged) {
+    double *converged, double *status, double *invalid_input_bits) {
   int i = 0;
   ws->arg[i++] = q; ws->arg[i++] = w;
 ${set_p}  ws->arg[i++] = z_guess; ws->arg[i++] = J_guess;
   ws->res[0] = z_out; ws->res[1] = tip_position; ws->res[2] = tip_rotation; ws->res[3] = J_out;
   ws->res[4] = residual_norm; ws->res[5] = chord_steps; ws->res[6] = stage; ws->res[7] = converged;
+  ws->res[8] = status; ws->res[9] = invalid_input_bits;
   return ws->eval(ws->arg, ws->res, ws->iw, ws->w, ws->mem);
 }
