@@ -11,12 +11,14 @@ Cosserat (default: ``--count``; quick 3), the load cases of ``configurations.LOA
 
 from __future__ import annotations
 
+import csv
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
 import ctr_casadi as cc
-from studies.common import Progress, environment_note, parse_arguments, write_summary, write_table
+from studies.common import Progress, environment_note, parse_arguments, read_csv, write_summary, write_table
 
 from .checks import FINE_STEPS, check_configuration
 from .configurations import configurations, study_robots
@@ -39,6 +41,9 @@ def _arguments(parser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="processes (1: in this one)")
     parser.add_argument("--models", default="pcs,cosserat", help="comma-separated subset of pcs,cosserat")
     parser.add_argument("--no-walks", action="store_true", help="skip the random actuator walks")
+    parser.add_argument("--walks-only", action="store_true", help="only the random actuator walks")
+    parser.add_argument("--summarize", type=Path, default=None,
+                        help="no solves: the tables of a configurations CSV (e.g. a stopped run's configurations.partial.csv)")
 
 
 def model_pair(robot_label: str, model_label: str, cosserat_steps: int):
@@ -66,30 +71,69 @@ def run_chunk(robot_label: str, model_label: str, cosserat_steps: int, fine_step
 
 
 def _units(args, counts: dict) -> list:
-    units = []
+    """Work units, round-robin over (robot, model), so that a run stopped early has sampled each."""
+    groups = []
     for robot_label, robot in study_robots().items():
         drawn = list(enumerate(configurations(robot, max(counts.values()), args.seed)))
         for model_label, count in counts.items():
             cases = [(k, *c) for k, c in drawn[:count]]
-            units += [(robot_label, model_label, args.cosserat_steps, args.fine_steps, cases[i:i + CHUNK])
-                      for i in range(0, len(cases), CHUNK)]
-    return units
+            groups.append([(robot_label, model_label, args.cosserat_steps, args.fine_steps, cases[i:i + CHUNK])
+                           for i in range(0, len(cases), CHUNK)])
+    return [group[k] for k in range(max(map(len, groups), default=0)) for group in groups if k < len(group)]
+
+
+class PartialRows:
+    """Every finished unit's rows appended to ``configurations.partial.csv`` at once (a run stopped
+    early still leaves its rows; ``--summarize`` makes the tables from them)."""
+
+    def __init__(self, path):
+        self.path, self.writer, self.handle = path, None, None
+
+    def add(self, rows: list) -> None:
+        if not rows:
+            return
+        if self.writer is None:
+            self.handle = open(self.path, "w", newline="")
+            self.writer = csv.DictWriter(self.handle, fieldnames=list(rows[0]))
+            self.writer.writeheader()
+        self.writer.writerows(rows)
+        self.handle.flush()
+
+    def close(self) -> None:
+        if self.handle is not None:
+            self.handle.close()
 
 
 def solve_all(args, counts: dict) -> list:
     """Every configuration's row, in work units of ``CHUNK`` (on ``args.workers`` processes)."""
     units = _units(args, counts)
     progress = Progress(len(units), "cold starts", not args.no_progress)
+    partial = PartialRows(args.output / "configurations.partial.csv")
     rows = []
-    if args.workers <= 1:
-        for unit in units:
-            rows += run_chunk(*unit)
-            progress.step(f"{unit[0]} {unit[1]}")
-        return rows
-    with ProcessPoolExecutor(args.workers) as pool:
-        for unit_rows in pool.map(run_chunk, *zip(*units)):
+    try:
+        if args.workers <= 1:
+            results = (run_chunk(*unit) for unit in units)
+        else:
+            pool = ProcessPoolExecutor(args.workers)
+            results = pool.map(run_chunk, *zip(*units))
+        for unit_rows in results:
             rows += unit_rows
+            partial.add(unit_rows)
             progress.step(f"{unit_rows[0]['robot']} {unit_rows[0]['model']}" if unit_rows else "")
+    finally:
+        partial.close()
+        if args.workers > 1:
+            pool.shutdown()
+    return rows
+
+
+def rows_from_csv(path) -> list:
+    """Rows of a configurations CSV (numbers back to floats) for ``summary_rows``."""
+    numeric = ("load_number", "tip_python_c_m", "python_to_fine_m", "c_to_fine_m", "python_time_s", "c_time_s")
+    rows = read_csv(path)
+    for row in rows:
+        for key in numeric:
+            row[key] = float(row[key]) if row[key] not in ("", None) else float("nan")
     return rows
 
 
@@ -113,11 +157,15 @@ def main(argv=None) -> dict:
     if not wanted or set(wanted) - {"pcs", "cosserat"}:
         raise SystemExit(f"--models must be a comma-separated subset of pcs,cosserat, got {args.models!r}")
     counts = {m: count if m == "pcs" else cosserat for m in wanted}
-    rows = solve_all(args, counts)
-    write_table(rows, args.output / "configurations")
+    if args.summarize is not None:
+        rows = rows_from_csv(args.summarize)
+    else:
+        rows = [] if args.walks_only else solve_all(args, counts)
     table = summary_rows(rows)
-    write_table(table, args.output / "cold_starts", title="Cold starts: converged-and-stable, agreement, failures")
-    walks = [] if args.no_walks else walk_rows(args)
+    if rows:
+        write_table(rows, args.output / "configurations")
+        write_table(table, args.output / "cold_starts", title="Cold starts: converged-and-stable, agreement, failures")
+    walks = [] if args.no_walks or args.summarize is not None else walk_rows(args)
     if walks:
         write_table(walks, args.output / "walks", title="Random actuator walks under load (PCS order 2)")
     summary = {"quick": bool(args.quick), "environment": environment_note(), "seed": args.seed,
