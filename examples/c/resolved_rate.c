@@ -30,10 +30,10 @@
 #define MAX_HALVINGS 12
 
 #if CTR_ROBOT_SPECIALIZED
-#define SOLVE(ws, q, w, zg, z, p, R, r, c) ctr_robot_solve_step(ws, q, w, zg, z, p, R, r, c, NULL, NULL)
+#define SOLVE(ws, q, w, zg, z, p, R, r, c, st) ctr_robot_solve_step(ws, q, w, zg, z, p, R, r, c, st, NULL)
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, z, J, C)
 #else
-#define SOLVE(ws, q, w, zg, z, p, R, r, c) ctr_robot_solve_step(ws, q, w, ctr_robot_design, zg, z, p, R, r, c, NULL, NULL)
+#define SOLVE(ws, q, w, zg, z, p, R, r, c, st) ctr_robot_solve_step(ws, q, w, ctr_robot_design, zg, z, p, R, r, c, st, NULL)
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, ctr_robot_design, z, J, C)
 #endif
 
@@ -121,14 +121,14 @@ int main(int argc, char **argv) {
   double weight[NQ];
   for (int i = 0; i < NT; ++i) { weight[i] = 1.0; weight[NT + i] = 1e-2; }
 
-  double z[NZ] = {0}, z_try[NZ], tip[3], tip_try[3], rot[9], res_norm, converged;
+  double z[NZ] = {0}, z_try[NZ], tip[3], tip_try[3], rot[9], res_norm, converged, solve_status;
   double J[6 * NQ], C[36];
   /* Initial shape: the library's own cold solve. With the all-zero guess under a large load the
      generated solve skips direct Newton and ramps the loads in from the unloaded robot (the same
-     cold-start policy as the Python solve, ShapeModel.load_number_function); its flag is checked. */
-  SOLVE(&solve_ws, q, w, z, z, tip, rot, &res_norm, &converged);
-  if (converged < 0.5) {
-    fprintf(stderr, "initial (cold) solve did not converge (residual %g)\n", res_norm);
+     cold-start policy as the Python solve, ShapeModel.load_number_function); its status is checked. */
+  SOLVE(&solve_ws, q, w, z, z, tip, rot, &res_norm, &converged, &solve_status);
+  if (solve_status != CTR_ROBOT_STATUS_CONVERGED) {
+    fprintf(stderr, "initial (cold) solve failed: status %d (residual %g)\n", (int)solve_status, res_norm);
     return 2;
   }
   int status = 1;
@@ -183,8 +183,11 @@ int main(int argc, char **argv) {
       double q_try[NQ];
       for (int k = 0; k < NQ; ++k) q_try[k] = q[k] + scale * dq[k];
       if (check_actuation(q_try, 1)) { printf("  step halved (actuation rule)\n"); continue; }
-      SOLVE(&solve_ws, q_try, w, z, z_try, tip_try, rot, &res_norm, &converged);
-      if (converged < 0.5) { printf("  step halved (solve did not converge, residual %.2e)\n", res_norm); continue; }
+      SOLVE(&solve_ws, q_try, w, z, z_try, tip_try, rot, &res_norm, &converged, &solve_status);
+      if (solve_status != CTR_ROBOT_STATUS_CONVERGED) {
+        printf("  step halved (solve status %d, residual %.2e)\n", (int)solve_status, res_norm);
+        continue;
+      }
       for (int k = 0; k < NQ; ++k) q[k] = q_try[k];
       for (int k = 0; k < NZ; ++k) z[k] = z_try[k];
       for (int k = 0; k < 3; ++k) tip[k] = tip_try[k];
