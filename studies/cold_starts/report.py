@@ -21,17 +21,23 @@ def _percent(flags) -> float:
 def summary_rows(rows: list) -> list:
     """Per (robot, model): configurations; converged-and-stable (outcome "ok") % of the Python
     and of the generated solves; status agreement %; the largest Python-C tip distance where both
-    converged; the failures of each by outcome; the fine load paths that decided nothing."""
+    converged; the failures of each by outcome; the fine load paths that decided nothing, and the
+    ok % over the configurations whose fine path decided (no fold or failure on the load path:
+    there "the" shape exists, and BRANCH_CHANGED is a failure of the solver, not a snap)."""
     groups: dict = {}
     for row in rows:
         groups.setdefault((row["robot"], row["model"]), []).append(row)
     table = []
     for (robot, model), group in groups.items():
         both = [r["tip_python_c_m"] for r in group if np.isfinite(r["tip_python_c_m"])]
+        decided = [r for r in group if r["fine_path"] == "ok"]
         table.append({
             "robot": robot, "model": model, "configurations": len(group),
             "python_ok_percent": _percent(r["python_outcome"] == "ok" for r in group),
             "c_ok_percent": _percent(r["c_outcome"] == "ok" for r in group),
+            "decided": len(decided),
+            "python_ok_decided_percent": _percent(r["python_outcome"] == "ok" for r in decided),
+            "c_ok_decided_percent": _percent(r["c_outcome"] == "ok" for r in decided),
             "status_agreement_percent": _percent(r["python_status"] == r["c_status"] for r in group),
             "both_converged": len(both), "max_tip_python_c_m": max(both) if both else float("nan"),
             "python_failures": _counts(r["python_outcome"] for r in group),
