@@ -34,6 +34,9 @@ def report(sol, args, title: str, robot=None, compare=()) -> int:
         print(f"  tip position   ({x:.4f}, {y:.4f}, {z:.4f}) mm")
         print(f"  converged      {sol.converged} (residual {sol.residual_norm:.2e}, "
               f"{sol.iterations} Newton iterations, strategy {sol.strategy})")
+        print(f"  status         {sol.status.name}: {sol.reason}")
+        if sol.stable is not None:
+            print(f"  stable         {sol.stable} (stability margin {sol.stability_margin:.3g})")
         print(f"  solve time     {sol.solve_time_s * 1e3:.1f} ms")
         for other in compare:
             print(f"  {other.model:<14} tip error J_e = {100 * other.tip_error(sol):.3f} % of l_1 "
@@ -134,6 +137,8 @@ def run_path(args) -> int:
     for path in written:
         print(f"  wrote {path}")
     if failed:
-        print(f"ctr-casadi: error: {len(failed)} steps did not converge (first: {failed[0]})", file=sys.stderr)
+        first = result.steps[failed[0]].solution
+        print(f"ctr-casadi: error: {len(failed)} steps did not converge (first: {failed[0]}, "
+              f"{first.status.name}: {first.reason})", file=sys.stderr)
         return 1
     return 0

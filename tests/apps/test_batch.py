@@ -79,3 +79,25 @@ def test_bad_batch_inputs(model, path):
         cc.solve_batch(model, actuations, threads=0)
     with pytest.raises(ValueError, match="model"):
         cc.solve_batch("cosserat", actuations)
+
+
+def test_mapped_solve_is_cached_per_settings(table2, table3_loads):
+    """Issue 13 item 2: a strict call after a default one must not reuse the default settings' map
+    (every solve Function of a model has the same name)."""
+    model = cc.CosseratModel(table2, steps_per_segment=STEPS)
+    actuations = [cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06))] * 2
+    strict = cc.codegen.CodegenSettings(max_iter=1, load_continuation_stages=0)
+    fresh = cc.solve_batch(model, actuations, table3_loads, settings=strict)
+    assert not fresh.converged.any()
+    assert cc.solve_batch(model, actuations, table3_loads).converged.all()
+    again = cc.solve_batch(model, actuations, table3_loads, settings=strict)
+    np.testing.assert_array_equal(again.converged, fresh.converged)
+    np.testing.assert_array_equal(again.status, fresh.status)
+    assert (again.status == int(cc.SolveStatus.ITERATION_LIMIT)).all()
+
+
+def test_batch_rows_carry_the_status(model, path, table3_loads):
+    actuations, _ = path
+    result = cc.solve_batch(model, actuations[:2], table3_loads)
+    assert result.status.dtype.kind == "i" and (result.status == int(cc.SolveStatus.CONVERGED)).all()
+    assert (result.invalid_input_bits == 0).all() and result.converged.all()

@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+import ctr_casadi as cc
 from ctr_casadi.cli import main
 
 SOLVE = ["solve", "--robot", "table2", "--alpha", "0", "1.5708", "3.1416", "--beta", "0.12", "0.07", "0.06"]
@@ -71,7 +72,12 @@ def test_non_converged_exit_status(capsys, monkeypatch):
 
     monkeypatch.setattr(commands, "make_model", impatient)
     assert main(SOLVE + TABLE3 + ["--json", "--steps", "10"]) == 1
-    assert json.loads(capsys.readouterr().out)["converged"] is False
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["converged"] is False and printed["status"] == "ITERATION_LIMIT"
+    # the text output says why (issue 13 item 10: it used to print only "converged False")
+    assert main(SOLVE + TABLE3 + ["--steps", "10"]) == 1
+    out = capsys.readouterr().out
+    assert "ITERATION_LIMIT" in out and cc.SolveStatus.ITERATION_LIMIT.reason in out
 
 
 def test_demo_writes_plot_and_converges(tmp_path, capsys):
