@@ -1,0 +1,78 @@
+"""Issue 13 items 1 and 4 through the compiled C: invalid raw inputs come back INVALID_INPUT with
+their bit (nothing solved), the symmetric fork comes back UNSTABLE, and the controller header
+documents the codes."""
+
+import math
+
+import numpy as np
+import pytest
+
+import ctr_casadi as cc
+from ctr_casadi.layout.validity import InvalidInput
+
+SLOT_S = 3 * 3 + 3  # first point-force slot's s in w of a 3-tube model (LoadVector)
+
+
+@pytest.fixture(scope="module")
+def generated(table2, tmp_path_factory):
+    model = cc.CosseratModel(table2, steps_per_segment=4)
+    return cc.codegen.generate(model, tmp_path_factory.getbasetemp() / "ctr_casadi_build")
+
+
+def raw(generated, role, q, w, **more):
+    out = generated.evaluate(role, q=q, w=w, p=generated.design_vector, **more)
+    return {name: np.array(value) for name, value in zip(out.function.name_out, out.outputs)}
+
+
+def test_invalid_raw_inputs_are_reported_not_solved(generated, demo_actuation, table3_loads):
+    model = generated.model
+    w = model.load_layout.encode(table3_loads)
+    assert model.load_layout.slot_position(0) == SLOT_S
+    z0 = np.zeros(model.n_unknowns)
+    behind = w.copy()
+    behind[SLOT_S], behind[SLOT_S + 2] = -0.02, 0.1
+    cases = {
+        InvalidInput.BETA_ORDER: (np.r_[demo_actuation.alpha, 0.06, 0.07, 0.06], w),
+        InvalidInput.BETA_NEGATIVE: (np.r_[demo_actuation.alpha, 0.12, 0.07, -0.01], w),
+        InvalidInput.POINT_FORCE_LOCATION: (demo_actuation.q, behind),
+        InvalidInput.NONFINITE_Q: (np.r_[np.nan, demo_actuation.q[1:]], w),
+    }
+    for bit, (q, w_case) in cases.items():
+        for role, more in (("solve_tip", {"z0": z0}), ("solve", {"z0": z0}),
+                           ("warm_step", {"z0": z0, "J0": np.zeros(model.n_unknowns ** 2)})):
+            out = raw(generated, role, q, w_case, **more)
+            assert int(out["status"][0]) == cc.SolveStatus.INVALID_INPUT, (bit, role)
+            assert bit in InvalidInput(int(out["invalid_input_bits"][0])), (bit, role)
+            assert out["converged"][0] == 0 and np.isnan(out["tip_position"]).all()
+    valid = raw(generated, "solve_tip", demo_actuation.q, w, z0=z0)
+    assert int(valid["status"][0]) == cc.SolveStatus.CONVERGED and valid["invalid_input_bits"][0] == 0
+
+
+def test_generated_status_matches_python(generated, demo_actuation, table3_loads):
+    python = generated.model.solve(demo_actuation, table3_loads)
+    c = generated.solve(demo_actuation, table3_loads)
+    assert c.status is python.status is cc.SolveStatus.CONVERGED and c.stable
+    tip = generated.solve_tip(demo_actuation.q, generated.model.load_layout.encode(table3_loads))
+    assert tip.status is cc.SolveStatus.CONVERGED and tip.invalid_input_bits == 0
+
+
+@pytest.mark.parametrize("fy", [0.0, 0.02, 0.2])
+def test_generated_symmetric_fork_is_unstable(fy, tmp_path_factory):
+    inner = cc.Tube(0.4e-3, 0.8e-3, 0.2, 0.1, 6.0, 70e9, 26e9)
+    outer = cc.Tube(0.9e-3, 1.01e-3, 0.2, 0.1, 6.0, 70e9, 26e9)
+    model = cc.CosseratModel(cc.Robot((inner, outer)), steps_per_segment=10)
+    generated = cc.codegen.generate(model, tmp_path_factory.getbasetemp() / "ctr_casadi_build", with_jacobians=False,
+                                    with_warm_step=False)
+    actuation, loads = cc.Actuation((math.pi / 2, -math.pi / 2), (0.2, 0.2)), cc.Loads(tip_forces={0: (0.0, fy, 0.0)})
+    solution = generated.solve(actuation, loads)
+    assert solution.status is cc.SolveStatus.UNSTABLE and not solution.converged
+    assert model.solve(actuation, loads).status is cc.SolveStatus.UNSTABLE
+
+
+def test_header_documents_status_and_validity_codes(generated):
+    text = generated.controller_header.read_text()
+    prefix = generated.name.upper()
+    for status in cc.SolveStatus:
+        assert f"#define {prefix}_STATUS_{status.name} {int(status)}" in text
+    for bit in InvalidInput:
+        assert f"#define {prefix}_INVALID_{bit.name} {int(bit)}" in text
