@@ -86,6 +86,67 @@ def det_sign_function(n: int) -> ca.Function:
         return _CACHE[n]
 
 
+def _reflect_columns(n: int) -> np.ndarray:
+    """The per-step inputs of the folded reflections: one-hot column k, rows >= k, active."""
+    columns = np.zeros((2 * n + 1, n))
+    columns[:n, :n] = np.eye(n)
+    columns[n:2 * n, :n] = np.tril(np.ones((n, n)))
+    columns[2 * n, :n] = 1.0
+    return columns
+
+
+def _nested_fold(step: ca.Function, n: int, width: int, name: str) -> ca.Function:
+    """``step(X, c)`` folded over the n columns of a (width x n) input, as two nested folds of
+    k1 x k2 >= n steps (the spare columns are zeros: ``step`` must leave X unchanged for them)."""
+    k1 = math.ceil(math.sqrt(n))
+    k2 = math.ceil(n / k1)
+    inner = step.fold(k1)
+    X = ca.MX.sym("X", step.sparsity_in(0))
+    block = ca.MX.sym("block", width * k1)
+    outer = ca.Function(name + "_block", [X, block], [inner(X, ca.reshape(block, width, k1))]).fold(k2)
+    C = ca.MX.sym("C", width, n)
+    padded = ca.horzcat(C, ca.MX.zeros(width, k1 * k2 - n)) if k1 * k2 > n else C
+    return ca.Function(name, [X, C], [outer(X, ca.reshape(padded, width * k1, k2))])
+
+
+def dense_inverse_function(n: int) -> ca.Function:
+    """``inverse(J) -> J^-1`` for a large dense n x n J, as folded MX steps (C of constant size):
+    the Householder reflections applied to [J | I] give [R | Q^T], then back substitution, one row
+    per step. Never fails: a singular J gives inf/NaN (an MX linear solver would make the whole
+    evaluation fail in CasADi's virtual machine instead)."""
+    n = int(n)
+    key = ("inverse", n)
+    with _LOCK:
+        if key in _CACHE:
+            return _CACHE[key]
+    name = f"dense_inverse_{n}"
+    X, c = ca.MX.sym("X", 2 * n * n), ca.MX.sym("c", 2 * n + 1)
+    A, B = ca.reshape(X[:n * n], n, n), ca.reshape(X[n * n:], n, n)
+    e, rows, active = c[:n], c[n:2 * n], c[2 * n]
+    x = (A @ e) * rows
+    s = ca.if_else(ca.dot(e, x) >= 0, 1, -1)
+    v = x + s * ca.norm_2(x) * e
+    vtv = ca.dot(v, v)
+    beta = active * ca.if_else(vtv > 0, 2 / vtv, 0)
+    reflect = ca.Function(name + "_reflect", [X, c], [ca.vertcat(ca.vec(A - (beta * v) @ (v.T @ A)),
+                                                                 ca.vec(B - (beta * v) @ (v.T @ B)))])
+    # back substitution, row k = n-1 .. 0 (one-hot e): X_k = (Qt_k - R_k X) / R_kk
+    Y, d = ca.MX.sym("Y", 3 * n * n), ca.MX.sym("d", n + 1)
+    R, Qt, Xs = (ca.reshape(Y[i * n * n:(i + 1) * n * n], n, n) for i in range(3))
+    e, active = d[:n], d[n]
+    row = (e.T @ Qt - (e.T @ R) @ Xs) / ca.dot(e, R @ e)
+    Xs_next = ca.if_else(active, Xs + e @ row, Xs)  # a select: the spare steps' 0/0 is not used
+    solve = ca.Function(name + "_back", [Y, d], [ca.vertcat(ca.vec(R), ca.vec(Qt), ca.vec(Xs_next))])
+    J = ca.MX.sym("J", n, n)
+    factored = _nested_fold(reflect, n, 2 * n + 1, name + "_qr")(ca.vertcat(ca.vec(J), ca.vec(ca.DM.eye(n))),
+                                                                   ca.DM(_reflect_columns(n)))
+    backward = np.vstack([np.fliplr(np.eye(n)), np.ones((1, n))])
+    result = _nested_fold(solve, n, n + 1, name + "_rows")(ca.vertcat(factored, ca.DM.zeros(n * n)), ca.DM(backward))
+    f = ca.Function(name, [J], [ca.reshape(result[2 * n * n:], n, n)], ["J"], ["inverse"])
+    with _LOCK:
+        return _CACHE.setdefault(key, f)
+
+
 def det_sign(J):
     """sign det J of an MX matrix expression (densified); +1 for an empty one."""
     n = J.shape[0]
