@@ -1,23 +1,24 @@
 """The generated solve: CasADi's ``fast_newton`` rootfinder on the model's residual and the solve
 Functions built on it, ``<name>_solve`` and ``<name>_solve_tip``.
 
-``fast_newton`` is the only rootfinder of casadi 3.8 that can be code-generated, and it does not
-report failure. So every solve evaluates the graph once more at its own result and reports the
-max-abs residual there and a ``converged`` flag, both by THE convergence rule
-(``ctr_casadi.numerics.convergence``): converged iff finite and max|residual| <= tolerance.
+First the inputs: ``layout.validity`` (the same Function as the Python encode) gives
+``invalid_input_bits``; if any is set nothing is solved and the status is INVALID_INPUT
+(short-circuit). ``fast_newton`` is the only rootfinder of casadi 3.8 that can be code-generated,
+and it does not report failure. So every solve evaluates the graph and the Jacobian once more at
+its own result and reports the max-abs residual (THE convergence rule of
+``ctr_casadi.numerics.convergence``), the sign of det(dr/dz) from a factorization (``det_sign``)
+against ``model.reference_det_sign``, and from them the ``status`` (``numerics.status``);
+``converged`` is status == CONVERGED.
 
-If that first solve fails, or the guess is all zeros and the load number exceeds
-``cold_start_load_number`` (the Python solve's cold-start policy: direct Newton from zero can land
-on another, unstable branch), a short-circuiting fallback solves again from the guess with the
-forces ramped in over ``load_continuation_stages`` fast_newton solves (unloaded first); the
-``load_continuation`` output says it was used. Its result counts as converged only if every stage
-converged and the sign of det(d residual / d z) at the final root equals the one at the unloaded
-root (no jump to another branch). Cold PCS solves of 20 random Table 2 configurations under the
-Table 3 loads: 6 / 12 / 19 of 20 converge with 8 / 16 / 32 stages, every one on the Python solve's
-root (default 32; the Python solve, with adaptive steps, converges in 20).
+If that first solve fails, finds a loaded root on the unstable branch, or the guess is all zeros
+and the load number exceeds ``cold_start_load_number`` (the Python solve's cold-start policy), a
+short-circuiting fallback solves the unloaded robot from the guess and follows the load with the
+adaptive ramp of ``codegen.ramp`` (the Python continuation's rules), then polishes at the full
+load; the ``load_continuation`` output says it was used, and a ramp that fell short is
+BRANCH_CHANGED.
 
 With ``chord_iterations`` > 0 a chord Newton (one Jacobian at the guess) runs first, and the
-fast_newton path above only if the chord misses the tolerance.
+fast_newton path above only if the chord misses the tolerance or the stable branch.
 """
 
 from __future__ import annotations
