@@ -41,8 +41,10 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
     2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
        the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
 
-    ``converged`` is 1 iff the returned z has max|residual| <= tolerance and everything is finite
-    (the residual is evaluated at the returned z in every stage); ``chord_steps`` counts the
+    ``converged`` is 1 iff the returned z has max|residual| <= tolerance, everything is finite (the
+    residual is evaluated at the returned z in every stage) and the branch test passes (stages 0
+    and 1: the returned ``jacobian``'s det sign is not opposite to ``model.reference_det_sign``;
+    stage 2: the solve's own test); ``status`` says why not (``numerics.status``); ``chord_steps`` counts the
     chord steps of the stage that returned (-1 for stage 2). Any J0 is safe: a singular or wrong
     J0 (e.g. zeros on the first call) only sends the step to stage 1 or 2. The result agrees
     with ``model.solve`` to the tolerance (a different iteration reaches the same root), not to
@@ -94,7 +96,10 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
             H = H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy)
         # The matrix to carry on: J itself unless a secant update changed H.
         carried = invert(H) if updated else J
-        status = status_expression(0, norm < ca.inf, ok, det_sign(carried) == model.reference_det_sign)
+        # the branch test on the carried matrix (J0, a fresh J or its secant update): a sign
+        # opposite to the reference's flags the root; a singular one (e.g. J0 = 0 with z0 already
+        # a root) says nothing and is not flagged
+        status = status_expression(0, norm < ca.inf, ok, det_sign(carried) != -model.reference_det_sign)
         done = [z, outputs["tip_position"], outputs["tip_rotation"], carried, norm, ca.MX(level), ca.MX(stage),
                 status == int(SolveStatus.CONVERGED), status]
         more = _stage_symbols(model)

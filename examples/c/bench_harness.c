@@ -19,7 +19,7 @@
  * cores inflate less). OUTPUT.bin receives
  * the outputs (all, concatenated) of the last repetition, one record per call. Prints one JSON
  * line: median/mean/min microseconds per call, calls, and how many calls reported converged
- * (last output > 0.5) in the last repetition.
+ * (the output named "converged" > 0.5, else the last output) in the last repetition.
  */
 #define _POSIX_C_SOURCE 199309L
 #include <dlfcn.h>
@@ -33,6 +33,7 @@ typedef int (*eval_t)(const double **, double **, casadi_int *, double *, int);
 typedef int (*work_t)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
 typedef casadi_int (*count_t)(void);
 typedef const casadi_int *(*sparsity_t)(casadi_int);
+typedef const char *(*name_t)(casadi_int);
 typedef int (*checkout_t)(void);
 typedef void (*void_t)(void);
 typedef void (*release_t)(int);
@@ -85,6 +86,10 @@ int main(int argc, char **argv) {
   casadi_int in_size = 0, out_size = 0, in_off[64], out_off[64];
   for (casadi_int i = 0; i < n_in; ++i) { in_off[i] = in_size; in_size += nnz(sp_in(i)); }
   for (casadi_int i = 0; i < n_out; ++i) { out_off[i] = out_size; out_size += nnz(sp_out(i)); }
+  name_t name_out = (name_t)symbol(lib, fname, "_name_out");
+  casadi_int flag = out_size - 1; /* the "converged" output's value, else the last value */
+  for (casadi_int i = 0; i < n_out; ++i)
+    if (name_out(i) && strcmp(name_out(i), "converged") == 0) flag = out_off[i];
   casadi_int n_z = nnz(sp_in(carry ? n_in - 2 : n_in - 1));
   casadi_int n_j = carry ? nnz(sp_in(n_in - 1)) : 0;
   if (carry && (n_out < 4 || nnz(sp_out(3)) != n_j || nnz(sp_out(0)) != n_z)) {
@@ -131,7 +136,7 @@ int main(int argc, char **argv) {
       clock_gettime(clock, &t1);
       if (status) { fprintf(stderr, "evaluation failed at record %ld\n", k); return 2; }
       times[rep * S + k] = (t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3;
-      if (out[out_size - 1] > 0.5) ++converged;
+      if (out[flag] > 0.5) ++converged;
     }
   }
   FILE *g = fopen(argv[5], "wb");
