@@ -15,7 +15,7 @@ import casadi as ca
 from ..models.base import ShapeModel
 from .settings import CodegenSettings
 from ..numerics.status import SolveStatus, status_expression
-from .det_sign import det_sign
+from .det_sign import UNROLLED_MAX, dense_inverse_function, det_sign
 from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature,
                     solve_functions)
 
@@ -41,8 +41,10 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
     2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
        the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
 
-    ``converged`` is 1 iff the returned z has max|residual| <= tolerance and everything is finite
-    (the residual is evaluated at the returned z in every stage); ``chord_steps`` counts the
+    ``converged`` is 1 iff the returned z has max|residual| <= tolerance, everything is finite (the
+    residual is evaluated at the returned z in every stage) and the branch test passes (stages 0
+    and 1: the returned ``jacobian``'s det sign is not opposite to ``model.reference_det_sign``;
+    stage 2: the solve's own test); ``status`` says why not (``numerics.status``); ``chord_steps`` counts the
     chord steps of the stage that returned (-1 for stage 2). Any J0 is safe: a singular or wrong
     J0 (e.g. zeros on the first call) only sends the step to stage 1 or 2. The result agrees
     with ``model.solve`` to the tolerance (a different iteration reaches the same root), not to
@@ -69,6 +71,8 @@ def _dense_inverse(model: ShapeModel) -> ca.Function:
     """The small dense inverse as explicit SX (QR): a singular J gives inf/NaN, which the finite
     check catches (an MX linear solver would make the whole evaluation fail instead)."""
     n_z = model.n_unknowns
+    if n_z > UNROLLED_MAX:  # SX QR is O(n^3) instructions: 148 MB of C at n = 123; fold it instead
+        return dense_inverse_function(n_z)
     J = ca.SX.sym("J", n_z, n_z)
     return ca.Function(model.name + "_dense_inverse", [J], [ca.solve(J, ca.SX.eye(n_z))], {"cse": True})
 
@@ -92,7 +96,10 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
             H = H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy)
         # The matrix to carry on: J itself unless a secant update changed H.
         carried = invert(H) if updated else J
-        status = status_expression(0, norm < ca.inf, ok, det_sign(carried) == model.reference_det_sign)
+        # the branch test on the carried matrix (J0, a fresh J or its secant update): a sign
+        # opposite to the reference's flags the root; a singular one (e.g. J0 = 0 with z0 already
+        # a root) says nothing and is not flagged
+        status = status_expression(0, norm < ca.inf, ok, det_sign(carried) != -model.reference_det_sign)
         done = [z, outputs["tip_position"], outputs["tip_rotation"], carried, norm, ca.MX(level), ca.MX(stage),
                 status == int(SolveStatus.CONVERGED), status]
         more = _stage_symbols(model)
