@@ -84,3 +84,18 @@ def test_configurations_are_valid_and_reproducible():
             assert (loads.gravity is not None, loads.distributed_force is not None) == LOAD_CASES[case]
             assert len(loads.tip_forces) == robot.robot.n_tubes
         assert np.ptp([a.alpha[0] for a, _, _ in drawn]) > 1.0
+
+
+@pytest.mark.xfail(strict=True, reason="known: the generated load ramp accepts a stage that jumps across two folds onto "
+                                       "another stable branch (same det sign); studies/cold_starts/README.md, OFF_PATH")
+@pytest.mark.parametrize("index", [71, 306])
+def test_generated_cold_solve_follows_the_load_path(index):
+    """Two of the full run's OFF_PATH configurations (Table 2, PCS): the generated cold solve must
+    land where the 400-step load path does, as the Python solve does."""
+    robot = study_robots()["table2"]
+    actuation, _, loads = configurations(robot, 5000, seed=0)[index]
+    model, generated = run.model_pair("table2", "pcs", 40)
+    fine = checks.fine_load_path(model, generated, actuation, loads)
+    assert fine.decided
+    assert checks.outcome(model.solve(actuation, loads), model, fine) == "ok"
+    assert checks.outcome(generated.solve(actuation, loads), model, fine) == "ok"
