@@ -48,6 +48,7 @@ from ..description.validation import flag, one_of, optional, setting, validate_f
 from ..models import backends
 from ..models.base import ShapeModel
 from ..models.solution import LazySolution
+from ..numerics.status import SolveStatus
 from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
 from .runtime import GeneratedModel
 from .settings import CodegenSettings, find_compiler
@@ -158,6 +159,8 @@ def announce(model: ShapeModel, folder) -> None:
 
 #: ``Solution.strategy`` of a converged warm step, by stage.
 STRATEGIES = ("warm-step-0", "warm-step-1", "warm-step-2")
+#: What a generated status says of stability (the C judges the det sign, not the margin).
+_STABLE_BY_STATUS = {SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}
 
 
 class _FastInputs:
@@ -249,7 +252,8 @@ class _ModelLibrary:
         self.local.latest = step.z if converged else None  # the stepper's own buffer: what it starts from
         return self.make_solution(
             _GraphStates(self, z, q, w), tip_position=step.tip_position.copy(), tip_rotation=step.tip_rotation.copy(),
-            converged=converged, residual_norm=step.residual_norm, iterations=step.chord_steps, unknowns=z,
+            converged=converged, status=step.status, stable=_STABLE_BY_STATUS.get(step.status),
+            residual_norm=step.residual_norm, iterations=step.chord_steps, unknowns=z,
             strategy=STRATEGIES[step.stage] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
             loads=loads)
 

@@ -20,10 +20,11 @@ import numpy as np
 from ..description.loads import Loads
 from ..description.robot import Actuation, Robot
 from ..description.validation import integer
+from ..layout.validity import check_encoded
 from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
-from ..numerics.newton import NewtonSolver, SolverSettings
-from ..numerics.stability import det_sign, stability_margin
+from ..numerics.newton import SOLVER_BUILD_LOCK, NewtonSolver, SolverSettings
+from ..numerics.stability import det_sign, judge, stability_margin
 from . import backends
 from .physics import PHI_MAX
 from .sampling import sample_between_nodes
@@ -95,6 +96,9 @@ class ShapeModel:
     #: Backbone points per node interval in a Solution (``models.sampling``); the node spacing of
     #: a model decides how many a smooth drawing needs.
     default_samples_per_piece = 1
+    #: sign det(d residual / d z) of the untwisted, unloaded robot (the stable reference branch);
+    #: a root with the other sign is UNSTABLE (tests/models/test_status.py checks it).
+    reference_det_sign = 1
 
     def __init__(self, robot: Robot, point_force_slots: int = 2, settings: SolverSettings | None = None,
                  samples_per_piece: int | None = None):
@@ -228,16 +232,13 @@ class ShapeModel:
             outputs, names = graph.call(args), graph.name_out()
             if residual_only:
                 outputs, names = outputs[:1], names[:1]
-            cache[key] = ca.Function(
-                self.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs, graph.name_in(), names,
-                {"max_num_dir": int(derivative_directions)},
-            )
+            cache[key] = ca.Function(self.name + ("_residual_nd" if residual_only else "_graph_nd"), args, outputs,
+                                     graph.name_in(), names, {"max_num_dir": int(derivative_directions)})
         return cache[key]
 
     def stability(self, solution: Solution, robot: Robot | None = None) -> tuple[float, int]:
-        """(smallest singular value, sign of the determinant) of the shooting Jacobian
-        d residual / d z at a solution. The margin goes to 0 and the sign flips at a snap.
-        A model without unknowns (PCC) has margin inf and sign +1."""
+        """(smallest singular value, det sign) of d residual / d z at a solution: the margin goes to 0
+        and the sign flips at a snap. A model without unknowns (PCC) has margin inf and sign +1."""
         if not isinstance(solution, Solution):
             raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
         jac = backends.shooting_jacobian(self, solution, robot)  # compiled, or the VM
@@ -249,11 +250,11 @@ class ShapeModel:
 
     @property
     def solver(self) -> NewtonSolver:
-        if self._solver is None:
-            self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
+        with SOLVER_BUILD_LOCK:  # threads sharing a model share one solver (and its rootfinder lock)
+            if self._solver is None:
+                self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
         return self._solver
 
-    # --- numeric inputs -------------------------------------------------------------------
     def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):
         """Validate and encode (actuation, loads, design) as numeric (q, w, p)."""
         robot = self.robot if robot is None else robot
@@ -266,7 +267,9 @@ class ShapeModel:
             raise ValueError(f"loads must be a ctr_casadi.Loads or None, got {type(loads).__name__}")
         actuation.validate_for(robot)
         loads.validate_for(robot, actuation)
-        return actuation.q, self.load_layout.encode(loads), robot.design_vector()
+        q, w, p = actuation.q, self.load_layout.encode(loads), robot.design_vector()
+        check_encoded(q, w, p, self.n_tubes, self.point_force_slots)  # the generated code's rules
+        return q, w, p
 
     def unloaded_load_vector(self, loads: Loads | None) -> np.ndarray:
         """The load vector with every force and moment zeroed but the point-force locations kept
@@ -323,7 +326,6 @@ class ShapeModel:
         q[:n] = q[0]
         return q
 
-    # --- solve ----------------------------------------------------------------------------
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
         """Solve the shape for one actuation and load (``robot`` overrides the design): in the
         model's compiled library if a backend serves it (``models.backends``), else as below."""
@@ -338,14 +340,20 @@ class ShapeModel:
         start = time.perf_counter()
         result = self.solver.solve(
             q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
-            unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold,
+            unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold, reference_sign=self.reference_det_sign,
         )
+        residual_ok = result.converged or result.residual_norm <= self.settings.tolerance
+        judged = self.judge(result.unknowns, q, w, p, residual_ok, result.continuation_failed)
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
-            result.unknowns, q, w, p, converged=result.converged, residual_norm=result.residual_norm,
+            result.unknowns, q, w, p, converged=judged["status"].converged, residual_norm=result.residual_norm,
             iterations=result.iterations, strategy=result.strategy, solve_time_s=elapsed,
-            actuation=actuation, loads=loads,
+            actuation=actuation, loads=loads, **judged,
         )
+
+    def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:
+        """{status, stable, stability_margin} of unknowns z (``numerics.stability.judge``)."""
+        return judge(self.shooting_jacobian_function, self.reference_det_sign, z, q, w, p, residual_ok, continuation_failed)
 
     def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
         """Evaluate the graph at unknowns ``z`` and package the result."""

@@ -7,6 +7,7 @@ residual at the returned unknowns and applies the one rule of ``convergence.py``
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -16,6 +17,11 @@ from ..description.validation import count, flag, number, positive, setting, val
 from .continuation import ContinuationRules, follow
 from .convergence import is_converged, residual_norm
 from .stability import det_sign
+
+
+#: Held while a model builds its one ``NewtonSolver`` (``ShapeModel.solver``), so that threads
+#: sharing a model never build two.
+SOLVER_BUILD_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -61,6 +67,8 @@ class SolveResult:
     residual_norm: float
     iterations: int
     strategy: str
+    continuation_failed: bool = False
+    """A load or rotation continuation ran and did not reach the real problem."""
 
 
 class NewtonSolver:
@@ -73,6 +81,9 @@ class NewtonSolver:
         self.settings = settings or SolverSettings()
         self.residual_function = residual_function
         self._jacobian_function = jacobian_function
+        # One rootfinder call at a time: CasADi's rootfinder is not safe to call from several
+        # threads at once (it crashed), and its stats() are those of the latest call.
+        self._lock = threading.Lock()
         self.rootfinder = ca.rootfinder(
             "newton_" + residual_function.name(),
             "newton",
@@ -94,8 +105,9 @@ class NewtonSolver:
 
     def _newton(self, z0, q, w, p):
         """(z, converged, residual norm, iterations) of one rootfinder call from z0."""
-        z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
-        iterations = int(self.rootfinder.stats()["iter_count"])
+        with self._lock:  # the call and its own stats, never another thread's
+            z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
+            iterations = int(self.rootfinder.stats()["iter_count"])
         norm = self._residual_norm(z, q, w, p)
         return z, is_converged(norm, self.settings.tolerance), norm, iterations
 
@@ -122,7 +134,7 @@ class NewtonSolver:
         return result.unknowns, result.completed, result.iterations
 
     def solve(self, q, w, p, z0, easy_q=None, follow_load: bool = False, unloaded_w=None,
-              cold_guess=None) -> SolveResult:
+              cold_guess=None, reference_sign: int | None = None) -> SolveResult:
         """Solve ``residual(z, q, w, p) = 0`` from the guess ``z0``.
 
         On failure (and with ``settings.continuation``) the solve is continued: from the robot
@@ -132,7 +144,9 @@ class NewtonSolver:
         These easier problems start from ``cold_guess``, not from ``z0``: a warm guess for the loaded
         problem is a poor one for the unloaded robot. ``follow_load`` skips the direct attempt (cold
         starts under large loads, where Newton from the zero guess can converge to an unstable,
-        looped equilibrium).
+        looped equilibrium). With ``reference_sign``, a direct Newton root of a loaded problem
+        counts only if its det(d residual / d z) has that sign (the stable branch); otherwise the
+        load continuation runs (an unloaded root is returned whatever its sign: the caller judges it).
 
         A failed solve returns, of the unknowns it tried, those with the smallest finite residual
         of the real problem (never a diverged, non-finite iterate), with ``converged=False``.
@@ -145,7 +159,7 @@ class NewtonSolver:
         candidates = [z0]
         if not follow_load:
             z, ok, norm, iterations = self._newton(z0, q, w, p)
-            if ok:
+            if ok and (reference_sign is None or not loaded or self._det_sign(z, q, w, p) == reference_sign):
                 return SolveResult(z, True, norm, iterations, "newton")
             candidates.append(z)
             if not self.settings.continuation:
@@ -178,10 +192,10 @@ class NewtonSolver:
             if ok_cont and ok:
                 return SolveResult(z_final, True, norm_final, iterations, "+".join(steps) + "-continuation")
             candidates += [z_cont, z_final]
-        return self._failed(candidates, q, w, p, iterations)
+        return self._failed(candidates, q, w, p, iterations, continued=True)
 
-    def _failed(self, candidates, q, w, p, iterations) -> SolveResult:
+    def _failed(self, candidates, q, w, p, iterations, continued: bool = False) -> SolveResult:
         """The tried unknowns with the smallest finite residual of the real problem."""
         scored = [(self._residual_norm(z, q, w, p), k) for k, z in enumerate(candidates) if np.all(np.isfinite(z))]
         norm, best = min(scored)
-        return SolveResult(np.array(candidates[best]), False, norm, iterations, "failed")
+        return SolveResult(np.array(candidates[best]), False, norm, iterations, "failed", continued)
