@@ -37,7 +37,7 @@ import numpy as np
 
 from ..codegen import CodegenSettings, FunctionBuildSettings, backend, compile_functions, default_build_dir, generate
 from ..description import presets
-from ..models.base import rate_at_zero_length
+from ..models.empty_segments import rate_at_zero_length
 from ..models.cosserat import CosseratModel
 from ..models.pcs import PCSModel
 from .cases import DERIVATIVE_DIRECTIONS, actuation_path

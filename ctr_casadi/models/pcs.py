@@ -38,7 +38,7 @@ fourth order would need the tangents at the corners in a, which the paper's unkn
 Every exponential of a piece uses polynomial coefficients valid up to a bending angle of
 ``physics.PHI_MAX`` (2 rad) per piece; the graph reports the largest (``piece_angle_squared``,
 ``Solution.extras["max_piece_angle"]``, ``piece_angle_function``) and never clamps it. Zero-length
-segments (unused point-force slots) are skipped in the graph (``base.skipping_empty_segments``).
+segments (unused point-force slots) are skipped in the graph (``empty_segments.skipping_empty_segments``).
 
 Two formulations of the same discrete equations (``formulation=``):
 
