@@ -43,7 +43,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..description.loads import Loads
-from ..description.robot import LENGTH_TOLERANCE, Actuation
+from ..description.robot import Actuation
 from ..description.validation import flag, one_of, optional, setting, validate_fields
 from ..models import backends
 from ..models.base import ShapeModel
@@ -164,53 +164,42 @@ _STABLE_BY_STATUS = {SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}
 
 
 class _FastInputs:
-    """``ShapeModel.encode``'s checks on numbers cached per model (tube lengths, the design)
-    and per ``Loads`` object (its load vector): the same rules, a few microseconds."""
+    """The shape checks of ``ShapeModel.encode`` (types, lengths, tip-force tubes) on numbers
+    cached per model, and the load vector cached per ``Loads`` object: a few microseconds. The
+    rules on the values (beta order, tips, point-force locations) are judged by the generated
+    validity Function inside the warm step (``layout.validity``, the same Function ``encode``
+    uses); an INVALID_INPUT step is answered by ``encode``'s ValueError that names the rule."""
 
     def __init__(self, model: ShapeModel):
-        self.model, self.robot = model, model.robot
-        self.n = model.n_tubes
-        self.lengths = tuple(tube.length for tube in model.robot.tubes)
+        self.model, self.n = model, model.n_tubes
         self.loads: dict = {}
 
-    def actuation_ok(self, actuation) -> bool:
-        """True if ``Actuation.validate_for(robot)`` would pass (its rules; the Actuation itself
-        holds finite numbers)."""
-        if not isinstance(actuation, Actuation):
-            return False
-        beta, lengths = actuation.beta, self.lengths
-        if len(beta) != self.n or len(actuation.alpha) != self.n:
-            return False
-        previous_beta, previous_tip = beta[0], lengths[0] - beta[0]
-        for k in range(1, self.n):
-            tip = lengths[k] - beta[k]
-            if previous_beta < beta[k] - LENGTH_TOLERANCE or previous_tip < tip - LENGTH_TOLERANCE:
-                return False
-            previous_beta, previous_tip = beta[k], tip
-        return min(beta) >= 0 and previous_tip > 0
-
     def load_entry(self, loads):
-        """(loads, load vector, largest and smallest point-force s) of valid-index ``loads``, or None."""
+        """(loads, load vector) of valid-index ``loads``, or None."""
         if not isinstance(loads, Loads) or any(not 0 <= i < self.n for i in loads.tip_forces):
             return None
-        where = [s for s, _ in loads.point_forces]
         if len(self.loads) > 64:
             self.loads.clear()
-        entry = self.loads[id(loads)] = (loads, self.model.load_layout.encode(loads), max(where, default=0.0),
-                                         min(where, default=0.0))
+        entry = self.loads[id(loads)] = (loads, self.model.load_layout.encode(loads))
         return entry
 
     def encode(self, actuation, loads):
-        """(q, w) as ``model.encode`` gives them for the model's robot (its ValueError if invalid)."""
+        """(q, w) for the model's robot, the values not yet judged (see the class docstring);
+        ``encode``'s ValueError for a wrong type or size."""
         loads = _NO_LOADS if loads is None else loads
         entry = self.loads.get(id(loads))
         if entry is None or entry[0] is not loads:
             entry = self.load_entry(loads)
-        if entry is None or not self.actuation_ok(actuation) or entry[3] < 0 \
-                or entry[2] > self.lengths[0] - actuation.beta[0]:
-            self.model.encode(actuation, loads)  # raises the ValueError that names the rule
+        if entry is None or not isinstance(actuation, Actuation) or len(actuation.alpha) != self.n \
+                or len(actuation.beta) != self.n:
+            self.model.encode(actuation, loads)  # raises the ValueError that names the field
             raise AssertionError("fast input checks disagree with ShapeModel.encode")  # pragma: no cover
         return np.array(actuation.alpha + actuation.beta), entry[1]
+
+    def reject(self, actuation, loads) -> None:
+        """Raise ``encode``'s ValueError for inputs the generated validity rejected."""
+        self.model.encode(actuation, loads)
+        raise AssertionError("the generated validity rejected inputs ShapeModel.encode accepts")  # pragma: no cover
 
 
 _NO_LOADS = Loads()
@@ -247,6 +236,9 @@ class _ModelLibrary:
         if not _same_vector(guess, latest):
             stepper.reset(self.model._check_guess(guess))
         step = stepper.step(q, w)
+        if step.status is SolveStatus.INVALID_INPUT:
+            self.local.latest = None
+            self.inputs.reject(actuation, loads)
         elapsed = time.perf_counter() - start
         z, converged = step.z.copy(), step.converged
         self.local.latest = step.z if converged else None  # the stepper's own buffer: what it starts from

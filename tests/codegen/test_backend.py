@@ -19,6 +19,7 @@ from ctr_casadi.analysis.jacobians import tip_jacobians
 from ctr_casadi.codegen import backend, functions, solve_functions, warm_step_function
 from ctr_casadi.codegen.build import build_library
 from ctr_casadi.models.solution import STATE_FIELDS, LazySolution
+from ctr_casadi.numerics.status import SolveStatus
 
 from ..conftest import SAME_ROOT
 
@@ -147,11 +148,14 @@ def test_another_guess_restarts_the_carried_jacobian(model, compiled):
         model.solve(actuations[1], LOADS, guess=np.zeros(3))
 
 
-def test_fast_input_checks_are_those_of_encode(model, compiled):
+def test_compiled_input_checks_are_those_of_encode(model, compiled):
+    """The compiled warm solve judges the values with the generated validity: it accepts and
+    rejects what ``encode`` does, with ``encode``'s message."""
     rng = np.random.default_rng(1)
     inputs = backend._FastInputs(model)
     loads = [None, LOADS, cc.Loads(point_forces=[(0.05, (0, 0.1, 0))]), cc.Loads(point_forces=[(0.2, (0, 0.1, 0))]),
              cc.Loads(tip_forces={3: (0, 0, 1)})]
+    guess = model.solve(path(1)[0], LOADS).unknowns
     accepted = rejected = 0
     for _ in range(300):
         beta = rng.uniform(-0.005, 0.2, 3)
@@ -161,14 +165,15 @@ def test_fast_input_checks_are_those_of_encode(model, compiled):
         try:
             expected = model.encode(actuation, load)
         except ValueError as error:
-            with pytest.raises(ValueError, match=None) as raised:
-                inputs.encode(actuation, load)
+            with pytest.raises(ValueError) as raised:
+                model.solve(actuation, load, guess=guess)
             assert str(raised.value) == str(error)
             rejected += 1
             continue
         q, w = inputs.encode(actuation, load)
         np.testing.assert_array_equal(q, expected[0])
         np.testing.assert_array_equal(w, expected[1])
+        assert model.solve(actuation, load, guess=guess).status is not SolveStatus.INVALID_INPUT
         accepted += 1
     assert accepted > 20 and rejected > 20
     with pytest.raises(ValueError, match="alpha must have length 3"):
