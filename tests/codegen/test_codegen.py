@@ -397,3 +397,22 @@ def test_cold_start_under_a_large_load_follows_the_load(build_dir):
     followed = trusting.solve(actuation, loads)
     assert followed.converged and followed.strategy == "fast-newton+load-continuation"
     np.testing.assert_allclose(followed.tip_position, python.tip_position, atol=1e-9)
+
+
+def test_cold_solve_follows_the_load_where_python_does():
+    """Issue 13 item 5: a random Table 2 configuration under forces up to 2x the Table 3
+    magnitudes (load number 83) converges in Python by load continuation; the fixed 32-stage ramp
+    of the generated solve gave up on it, the adaptive ramp follows it to the same root."""
+    model = cc.PCSModel(cc.presets.table2())
+    actuation = cc.Actuation.from_q([-2.7981292357114844, -2.351026101393322, 2.5420999301003544,
+                                     0.12455776676607305, 0.09426667383243377, 0.08991120785386927])
+    loads = cc.Loads(tip_forces={0: (-0.002815667280666131, 0.14910143172358753, 0.04883994177087767),
+                                 1: (-0.06008670683086771, 0.12726640729117414, -0.04627290603287484),
+                                 2: (-0.09915781000968753, 0.04628658783998874, -0.3790144016710131)})
+    python = model.solve(actuation, loads)
+    assert python.converged and python.strategy == "load-continuation"
+    q, w, p = model.encode(actuation, loads)
+    solve = solve_functions(model)["solve"]
+    named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p)])))
+    assert int(named["status"]) == cc.SolveStatus.CONVERGED and float(named["load_continuation"]) == 1.0
+    np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-9)
