@@ -1,5 +1,7 @@
 """The measurements of one model column. Every time is a median of one run [us]; the table
-divides each by the column's baseline, one C residual evaluation measured in the same run."""
+divides each by the column's baseline, one C residual evaluation measured in the same run.
+``model.solve`` runs in the VM where a row says so (``codegen.backend.using("vm")``), else through
+the default backend, served from the column's library (``backend.use_library``)."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..apps.batch import solve_batch
-from ..codegen import GeneratedModel, generate, with_batch_chain
+from ..codegen import GeneratedModel, backend, generate, with_batch_chain
 from ..description.loads import Loads
 from ..description.robot import Actuation
 from ..models.base import ShapeModel
@@ -46,14 +48,15 @@ def vm_rows(run: ModelRun) -> dict:
     """``model.solve`` (CasADi VM, Newton + continuation) warm along the path; fills the roots."""
     model = run.model
     run.inputs = [dict(zip("qwp", model.encode(a, run.loads))) for a in run.path]
-    solution = first = model.solve(run.path[0], run.loads)
-    run.roots, times, converged = [solution.unknowns], [], 0
-    for actuation in run.path[1:]:
-        start = time.perf_counter()
-        solution = model.solve(actuation, run.loads, guess=solution.unknowns)
-        times.append(time.perf_counter() - start)
-        converged += solution.converged
-        run.roots.append(solution.unknowns)
+    with backend.using("vm"):
+        solution = first = model.solve(run.path[0], run.loads)
+        run.roots, times, converged = [solution.unknowns], [], 0
+        for actuation in run.path[1:]:
+            start = time.perf_counter()
+            solution = model.solve(actuation, run.loads, guess=solution.unknowns)
+            times.append(time.perf_counter() - start)
+            converged += solution.converged
+            run.roots.append(solution.unknowns)
     return {"model.solve, warm (VM)": _median_us(times), "model.solve, warm converged": f"{converged}/{len(times)}",
             "_first_tip": first.tip_position}
 
@@ -119,6 +122,70 @@ def python_compiled_rows(run: ModelRun, warm_step_tips: np.ndarray) -> dict:
     return row
 
 
+def _timed_pass(call, items) -> tuple[list, list]:
+    """(wall, thread CPU) seconds of ``call(item)`` for each item."""
+    wall, cpu = [], []
+    for item in items:
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        call(item)
+        cpu.append(time.thread_time() - start_cpu)
+        wall.append(time.perf_counter() - start)
+    return wall, cpu
+
+
+def default_backend_rows(run: ModelRun, c_warm_step_us: float) -> dict:
+    """``model.solve(actuation, loads, guess=previous.unknowns)`` along the path through the
+    default backend (``codegen.backend``: compiled, the model served from the benchmark's library),
+    and the ``WarmStepper`` alone, interleaved path by path ``repeats`` times: the ratio to the C
+    warm step and the Python overhead per call (the difference of the medians, wall clock and the
+    thread's CPU time, which other processes on the machine disturb less)."""
+    model, generated, loads = run.model, run.generated, run.loads
+    times = {"solve": ([], []), "step": ([], [])}
+    solutions = []
+    for _ in range(run.settings.repeats):
+        stepper = generated.stepper(loads, guess=run.roots[0])
+        for kept, new in zip(times["step"], _timed_pass(stepper.step, [inputs["q"] for inputs in run.inputs[1:]])):
+            kept.extend(new)
+        solutions[:] = [model.solve(run.path[0], loads, guess=run.roots[0])]
+
+        def warm(actuation):
+            solutions.append(model.solve(actuation, loads, guess=solutions[-1].unknowns))
+
+        for kept, new in zip(times["solve"], _timed_pass(warm, run.path[1:])):
+            kept.extend(new)
+    (solve_us, solve_cpu), (step_us, step_cpu) = ([_median_us(t) for t in times[k]] for k in ("solve", "step"))
+    converged = sum(s.converged for s in solutions[1:])
+    row = {"model.solve, warm (default backend)": solve_us, "model.solve, default backend": backend.effective_backend(),
+           "model.solve default backend converged": f"{converged}/{len(solutions) - 1} (last pass)",
+           "model.solve warm / C warm step": solve_us / c_warm_step_us,
+           "model.solve warm - WarmStepper.step [us]": f"{solve_us - step_us:.1f} wall / {solve_cpu - step_cpu:.1f} CPU"}
+    row["Python only: WarmStepper.step / model.solve warm [us]"] = (
+        "{:.1f} / {:.1f} CPU".format(*python_only(run)) if backend.effective_backend() == "c"
+        else "(not measured: model.solve runs in the VM)")
+    return row
+
+
+def python_only(run: ModelRun, calls: int = 20000) -> tuple[float, float]:
+    """Thread CPU medians [us] of ``WarmStepper.step`` and of warm ``model.solve`` (default
+    backend) with the foreign call replaced by a no-op: their Python cost alone, which the C time
+    and other processes do not blur. Both output sets hold converged steps first (two real
+    steps), so every stubbed call reads a converged result."""
+    model, loads, actuation = run.model, run.loads, run.path[1]
+    solution = model.solve(actuation, loads, guess=run.roots[1])
+    solution = model.solve(actuation, loads, guess=solution.unknowns)
+    stepper = model.__dict__["_compiled_backend"].stepper()[0]
+    foreign, q = stepper._eval, run.inputs[1]["q"]
+    stepper._eval = lambda *args: 0  # instrumentation: the C call skipped
+    try:
+        steps = _timed_pass(lambda _: stepper.step(q), range(calls))[1]
+        solves = [solution]
+        solve_cpu = _timed_pass(lambda _: solves.append(model.solve(actuation, loads, guess=solves.pop().unknowns)),
+                                range(calls))[1]
+    finally:
+        stepper._eval = foreign
+    return _median_us(steps), _median_us(solve_cpu)
+
+
 def batch_rows(run: ModelRun, Q: np.ndarray) -> dict:
     """The vector batch (``solve_batch``: neighbour order, chained warm step, threads) on the
     configurations Q under ``BATCH_LOADS``; also builds (or finds) the library with the chain."""
@@ -141,6 +208,7 @@ def bench_model(label: str, model: ShapeModel, settings: BenchSettings, harness:
     """Every row of one model column (a dict of table cells; times in us)."""
     directions = codegen_directions(label)
     generated = generate(model, out_dir=build_dir, derivative_directions=directions)
+    backend.use_library(model, generated)  # model.solve's compiled backend runs this library
     run = ModelRun(label, model, generated, settings, harness, path, loads)
     row = {"model": label, "unknowns": model.n_unknowns, "derivative directions": directions,
            "C size [KB]": generated.c_size_bytes / 1024, "compile [s]": generated.compile_time_s}
@@ -149,5 +217,6 @@ def bench_model(label: str, model: ShapeModel, settings: BenchSettings, harness:
     row.update(baseline_row(run))
     row.update(c_rows(run))
     row.update(python_compiled_rows(run, row.pop("_warm_step_tips")))
+    row.update(default_backend_rows(run, row["C warm step, carried J"]))
     row.update(batch_rows(run, batch))
     return row

@@ -25,6 +25,7 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, judge, stability_margin
+from . import backends
 from .physics import PHI_MAX
 from .sampling import sample_between_nodes
 from .solution import Solution
@@ -240,8 +241,7 @@ class ShapeModel:
         and the sign flips at a snap. A model without unknowns (PCC) has margin inf and sign +1."""
         if not isinstance(solution, Solution):
             raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
-        q, w, p = self.encode(solution.actuation, solution.loads, robot)
-        jac = np.asarray(self.shooting_jacobian_function(solution.unknowns, q, w, p), dtype=float)
+        jac = backends.shooting_jacobian(self, solution, robot)  # compiled, or the VM
         return stability_margin(jac), det_sign(jac)
 
     def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:
@@ -267,8 +267,7 @@ class ShapeModel:
         actuation.validate_for(robot)
         loads.validate_for(robot, actuation)
         q, w, p = actuation.q, self.load_layout.encode(loads), robot.design_vector()
-        check_encoded(q, w, p, self.n_tubes, self.point_force_slots)  # the generated code's rules
-        return q, w, p
+        return check_encoded(q, w, p, self.n_tubes, self.point_force_slots) or (q, w, p)  # the C's rules too
 
     def unloaded_load_vector(self, loads: Loads | None) -> np.ndarray:
         """The load vector with every force and moment zeroed but the point-force locations kept
@@ -321,12 +320,15 @@ class ShapeModel:
     def untwisted_actuation(q) -> np.ndarray:
         """The same actuation with every alpha set to alpha_1 (no relative rotation)."""
         q = np.array(q, dtype=float)
-        n = q.size // 2
-        q[:n] = q[0]
+        q[:q.size // 2] = q[0]
         return q
 
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
-        """Solve the shape for one actuation and load (``robot`` overrides the design)."""
+        """Solve the shape for one actuation and load (``robot`` overrides the design): in the
+        model's compiled library if a backend serves it (``models.backends``), else as below."""
+        compiled = backends.compiled_solve(self, actuation, loads, guess, robot)
+        if compiled is not None:
+            return compiled
         q, w, p = self.encode(actuation, loads, robot)
         cold = self.default_guess(q, w, p)
         z0 = cold if guess is None else self._check_guess(guess)
@@ -337,8 +339,8 @@ class ShapeModel:
             q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
             unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold, reference_sign=self.reference_det_sign,
         )
-        residual_ok = result.converged or result.residual_norm <= self.settings.tolerance
-        judged = self.judge(result.unknowns, q, w, p, residual_ok, result.continuation_failed)
+        judged = self.judge(result.unknowns, q, w, p, result.converged or result.residual_norm <= self.settings.tolerance,
+                            result.continuation_failed)
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
             result.unknowns, q, w, p, converged=judged["status"].converged, residual_norm=result.residual_norm,
@@ -346,8 +348,7 @@ class ShapeModel:
             actuation=actuation, loads=loads, **judged,
         )
 
-    def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:
-        """{status, stable, stability_margin} of unknowns z (``numerics.stability.judge``)."""
+    def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:  # numerics.stability
         return judge(self.shooting_jacobian_function, self.reference_det_sign, z, q, w, p, residual_ok, continuation_failed)
 
     def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
