@@ -338,6 +338,12 @@ class CompiledBackend:
         is not the reference's becomes UNSTABLE (the warm step judges by its carried matrix)."""
         if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE) or not solution.unknowns.size:
             return
+        if solution.strategy.startswith("warm-step"):
+            # the warm step judged the branch by its carried matrix; the exact Jacobian (more than
+            # the step costs) only when the margin is read
+            solution.stable = solution.status is SolveStatus.CONVERGED
+            solution.defer_stability_margin(lambda: stability_margin(self.shooting_jacobian(model, solution, robot)))
+            return
         jacobian = self.shooting_jacobian(model, solution, robot)
         if jacobian is None:
             return

@@ -203,11 +203,31 @@ class LazySolution(Solution):
         for name, value in self.__dict__["_unpack"](states()).items():
             lazy.setdefault(name, value)
 
+    def defer_stability_margin(self, compute: Callable[[], float]) -> None:
+        """Compute ``stability_margin`` with ``compute()`` when it is first read (a compiled warm
+        step: its Jacobian costs more than the step)."""
+        self.__dict__["_margin"], self.__dict__["_margin_value"] = compute, PENDING
+
     def __getstate__(self):
-        # A closure over buffers does not pickle: fill the arrays and drop it.
-        for name in STATE_FIELDS:
+        # A closure over buffers does not pickle: fill the arrays (and the margin) and drop it.
+        for name in STATE_FIELDS + ("stability_margin",):
             getattr(self, name)
-        return {k: v for k, v in self.__dict__.items() if k not in ("_states", "_unpack")}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_states", "_unpack", "_margin")}
+
+
+def _read_margin(self):
+    value = self.__dict__.get("_margin_value", float("nan"))
+    if value is PENDING:
+        value = self.__dict__["_margin_value"] = float(self.__dict__["_margin"]())
+    return value
+
+
+def _write_margin(self, value):
+    self.__dict__["_margin_value"] = value
+
+
+LazySolution.stability_margin = property(_read_margin, _write_margin, doc="stability_margin, computed on first read "
+                                         "where a compiled warm step deferred it")
 
 
 for _name in STATE_FIELDS:

@@ -76,3 +76,16 @@ def test_header_documents_status_and_validity_codes(generated):
         assert f"#define {prefix}_STATUS_{status.name} {int(status)}" in text
     for bit in InvalidInput:
         assert f"#define {prefix}_INVALID_{bit.name} {int(bit)}" in text
+
+
+def test_compiled_warm_solve_defers_its_margin(table2, demo_actuation, table3_loads):
+    """model.solve on the compiled backend: a warm step's stability_margin is the exact one,
+    computed when read (and kept through pickling)."""
+    import pickle
+
+    model = cc.PCSModel(table2, point_force_slots=0)
+    cold = model.solve(demo_actuation, table3_loads)
+    warm = model.solve(demo_actuation, table3_loads, guess=cold.unknowns)
+    assert warm.status is cc.SolveStatus.CONVERGED and warm.stable is True
+    assert warm.stability_margin == pytest.approx(model.stability_margin(warm), rel=1e-9)
+    assert pickle.loads(pickle.dumps(warm)).stability_margin == warm.stability_margin
