@@ -83,9 +83,14 @@ def test_compiled_warm_solve_defers_its_margin(table2, demo_actuation, table3_lo
     computed when read (and kept through pickling)."""
     import pickle
 
+    from ctr_casadi.codegen.backend import using
+
     model = cc.PCSModel(table2, point_force_slots=0)
-    cold = model.solve(demo_actuation, table3_loads)
-    warm = model.solve(demo_actuation, table3_loads, guess=cold.unknowns)
-    assert warm.status is cc.SolveStatus.CONVERGED and warm.stable is True
-    assert warm.stability_margin == pytest.approx(model.stability_margin(warm), rel=1e-9)
-    assert pickle.loads(pickle.dumps(warm)).stability_margin == warm.stability_margin
+    with using("c"):
+        cold = model.solve(demo_actuation, table3_loads)
+        warm = model.solve(demo_actuation, table3_loads, guess=cold.unknowns)
+        assert warm.strategy.startswith("warm-step") and "_margin" in warm.__dict__  # deferred
+        assert warm.status is cc.SolveStatus.CONVERGED and warm.stable is True
+        assert warm.stability_margin == pytest.approx(model.stability_margin(warm), rel=1e-9)
+        assert pickle.loads(pickle.dumps(warm)).stability_margin == warm.stability_margin
+    assert cold.stable is True and cold.stability_margin > 0
