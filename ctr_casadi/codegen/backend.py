@@ -48,6 +48,7 @@ from ..description.validation import flag, one_of, optional, setting, validate_f
 from ..models import backends
 from ..models.base import ShapeModel
 from ..models.solution import LazySolution
+from ..numerics.stability import det_sign, stability_margin
 from ..numerics.status import SolveStatus
 from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
 from .runtime import GeneratedModel
@@ -159,8 +160,6 @@ def announce(model: ShapeModel, folder) -> None:
 
 #: ``Solution.strategy`` of a converged warm step, by stage.
 STRATEGIES = ("warm-step-0", "warm-step-1", "warm-step-2")
-#: What a generated status says of stability (the C judges the det sign, not the margin).
-_STABLE_BY_STATUS = {SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}
 
 
 class _FastInputs:
@@ -244,8 +243,8 @@ class _ModelLibrary:
         self.local.latest = step.z if converged else None  # the stepper's own buffer: what it starts from
         return self.make_solution(
             _GraphStates(self, z, q, w), tip_position=step.tip_position.copy(), tip_rotation=step.tip_rotation.copy(),
-            converged=converged, status=step.status, stable=_STABLE_BY_STATUS.get(step.status),
-            residual_norm=step.residual_norm, iterations=step.chord_steps, unknowns=z,
+            converged=converged, status=step.status, residual_norm=step.residual_norm, iterations=step.chord_steps,
+            unknowns=z,
             strategy=STRATEGIES[step.stage] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
             loads=loads)
 
@@ -319,9 +318,31 @@ class CompiledBackend:
         if library is None:
             return None
         solution = library.solve(actuation, loads, guess, robot)
+        if solution is not None:
+            self._judge(model, solution, robot)
         if solution is None or not solution.converged and backend_settings().rescue_in_vm:
             return None  # ShapeModel.solve goes on in the VM
         return solution
+
+    def _judge(self, model, solution, robot) -> None:
+        """``stable`` and ``stability_margin`` of a compiled root, as the VM solve gives them: the
+        exact shooting Jacobian at it (``<name>_shooting_jacobian``); a CONVERGED root whose det sign
+        is not the reference's becomes UNSTABLE (the warm step judges by its carried matrix)."""
+        if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE) or not solution.unknowns.size:
+            return
+        if solution.strategy.startswith("warm-step"):
+            # the warm step judged the branch by its carried matrix; the exact Jacobian (more than
+            # the step costs) only when the margin is read
+            solution.stable = solution.status is SolveStatus.CONVERGED
+            solution.defer_stability_margin(lambda: stability_margin(self.shooting_jacobian(model, solution, robot)))
+            return
+        jacobian = self.shooting_jacobian(model, solution, robot)
+        if jacobian is None:
+            return
+        solution.stability_margin, sign = stability_margin(jacobian), det_sign(jacobian)
+        solution.stable = bool(sign == model.reference_det_sign)
+        if solution.status is SolveStatus.CONVERGED and not solution.stable:
+            solution.status, solution.converged, solution.strategy = SolveStatus.UNSTABLE, False, "failed"
 
     def shooting_jacobian(self, model, solution, robot):
         library = self.library(model)

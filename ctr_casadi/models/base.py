@@ -231,8 +231,7 @@ class ShapeModel:
         actuation.validate_for(robot)
         loads.validate_for(robot, actuation)
         q, w, p = actuation.q, self.load_layout.encode(loads), robot.design_vector()
-        check_encoded(q, w, p, self.n_tubes, self.point_force_slots)  # the generated code's rules
-        return q, w, p
+        return check_encoded(q, w, p, self.n_tubes, self.point_force_slots) or (q, w, p)  # the C's rules too
 
     def unloaded_load_vector(self, loads: Loads | None) -> np.ndarray:
         """The load vector with every force and moment zeroed but the point-force locations kept
@@ -285,8 +284,7 @@ class ShapeModel:
     def untwisted_actuation(q) -> np.ndarray:
         """The same actuation with every alpha set to alpha_1 (no relative rotation)."""
         q = np.array(q, dtype=float)
-        n = q.size // 2
-        q[:n] = q[0]
+        q[:q.size // 2] = q[0]
         return q
 
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
@@ -305,8 +303,8 @@ class ShapeModel:
             q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
             unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold, reference_sign=self.reference_det_sign,
         )
-        residual_ok = result.converged or result.residual_norm <= self.settings.tolerance
-        judged = self.judge(result.unknowns, q, w, p, residual_ok, result.continuation_failed)
+        judged = self.judge(result.unknowns, q, w, p, result.converged or result.residual_norm <= self.settings.tolerance,
+                            result.continuation_failed)
         elapsed = time.perf_counter() - start
         return self.solution_from_unknowns(
             result.unknowns, q, w, p, converged=judged["status"].converged, residual_norm=result.residual_norm,
@@ -314,8 +312,7 @@ class ShapeModel:
             actuation=actuation, loads=loads, **judged,
         )
 
-    def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:
-        """{status, stable, stability_margin} of unknowns z (``numerics.stability.judge``)."""
+    def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:  # numerics.stability
         return judge(self.shooting_jacobian_function, self.reference_det_sign, z, q, w, p, residual_ok, continuation_failed)
 
     def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
