@@ -42,6 +42,13 @@ SAME_ROOT = 1e-9
 TIGHT_SOLVER = cc.SolverSettings(tolerance=1e-12)
 
 
+def is_root(solution) -> bool:
+    """A solution whose residual met the tolerance, stable or not (status CONVERGED or
+    UNSTABLE). Accuracy comparisons between models are made at a root whatever its stability;
+    where they are, the tests also check that the models agree on ``stable``."""
+    return solution.status in (cc.SolveStatus.CONVERGED, cc.SolveStatus.UNSTABLE)
+
+
 # --- robots, actuations, loads (frozen dataclasses: safe to share) -------------------------
 @pytest.fixture(scope="session")
 def table2():

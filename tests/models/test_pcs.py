@@ -11,7 +11,7 @@ import ctr_casadi as cc
 from ctr_casadi.models.pcs import PCSModel
 from ctr_casadi.models.physics import arc_piece, sinc_of_square
 
-from ..conftest import EXACT_ARC, SAME_ROOT
+from ..conftest import EXACT_ARC, SAME_ROOT, is_root
 from ..references import circular_arc_chain, constant_strain_arc
 
 PIECES = (5, 10, 20, 40)
@@ -47,17 +47,21 @@ def shooting_guess_from_cosserat(robot, cosserat_solution):
 def reference_set(table2):
     """Cosserat (80 steps per segment) solutions of the accuracy set, computed once. Each is
     started from a PCS (10 pieces, order 2) solve, which puts Newton on the same equilibrium
-    branch quickly; the reference's own residual decides convergence."""
+    branch quickly; the reference's own residual decides convergence. The set is the first 24
+    STABLE references of 25 draws: draw 19 is an unstable equilibrium (det sign -1 in Cosserat and
+    PCS, margin 0.1), where a PCS solve of another order may rightly leave for a stable root, so
+    no error at one equilibrium can be measured there."""
     cosserat = cc.CosseratModel(table2, steps_per_segment=80)
     starter = PCSModel(table2, pieces_per_section=10, order=2)
     cases = []
-    for actuation, loads in accuracy_configurations(table2):
+    for actuation, loads in accuracy_configurations(table2, count=25):
         start = starter.solve(actuation, loads)
         reference = cosserat.solve(actuation, loads, guess=start.unknowns[: cosserat.n_unknowns])
-        if not reference.converged:
+        if not is_root(reference):
             reference = cosserat.solve(actuation, loads)
-        cases.append((actuation, loads, reference))
-    return cases
+        if reference.status is not cc.SolveStatus.UNSTABLE:
+            cases.append((actuation, loads, reference))
+    return cases[:24]
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +74,7 @@ def error_table(table2, reference_set):
             errors = []
             for actuation, loads, reference in reference_set:
                 solution = model.solve(actuation, loads, guess=shooting_guess_from_cosserat(table2, reference))
-                assert solution.converged, (order, pieces, actuation)
+                assert is_root(solution) and solution.stable == reference.stable, (order, pieces, actuation)
                 errors.append(100 * solution.tip_error(reference))
             table[order, pieces] = np.array(errors)
     return table

@@ -16,7 +16,7 @@ from ctr_casadi.models.pcs import PCSModel
 from ctr_casadi.models.physics import (PHI_MAX, cosc_of_square, rotation_exp, se3_exp, sinc3_of_square,
                                        sinc_of_square)
 
-from ..conftest import ROUND_OFF, SAME_ROOT
+from ..conftest import ROUND_OFF, SAME_ROOT, is_root
 from ..references import matrix_exponential, skew, transition_points, tubes_at
 from .test_pcs import SPREAD_LOADS, accuracy_configurations, reference_set, shooting_guess_from_cosserat  # noqa: F401
 
@@ -64,7 +64,7 @@ def order4_errors(table2, reference_set):  # noqa: F811 (the accuracy set of tes
         errors = []
         for actuation, loads, reference in reference_set:
             solution = model.solve(actuation, loads, guess=shooting_guess_from_cosserat(table2, reference))
-            assert solution.converged, (pieces, actuation)
+            assert is_root(solution) and solution.stable == reference.stable, (pieces, actuation)
             errors.append(100 * solution.tip_error(reference))
         table[pieces] = np.array(errors)
     return table
