@@ -191,11 +191,18 @@ class NewtonSolver:
             iterations += its
             if ok_cont and ok:
                 return SolveResult(z_final, True, norm_final, iterations, "+".join(steps) + "-continuation")
+            continued_from = len(candidates)
             candidates += [z_cont, z_final]
-        return self._failed(candidates, q, w, p, iterations, continued=True)
+        else:
+            continued_from = len(candidates)
+        return self._failed(candidates, q, w, p, iterations, continued_from=continued_from)
 
-    def _failed(self, candidates, q, w, p, iterations, continued: bool = False) -> SolveResult:
-        """The tried unknowns with the smallest finite residual of the real problem."""
+    def _failed(self, candidates, q, w, p, iterations, continued_from: int | None = None) -> SolveResult:
+        """The tried unknowns with the smallest finite residual of the real problem;
+        ``continuation_failed`` if the continuation ran and the pick is not a direct-Newton
+        candidate (index < ``continued_from``): a point the continuation did not carry to the
+        full problem, whatever its residual (the status is BRANCH_CHANGED, as in generated C)."""
         scored = [(self._residual_norm(z, q, w, p), k) for k, z in enumerate(candidates) if np.all(np.isfinite(z))]
         norm, best = min(scored)
+        continued = continued_from is not None and (best >= continued_from or best == 0)
         return SolveResult(np.array(candidates[best]), False, norm, iterations, "failed", continued)

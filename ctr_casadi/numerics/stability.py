@@ -46,5 +46,5 @@ def judge(jacobian_function, reference_sign: int, z, q, w, p, residual_ok: bool,
         margin, sign = (float("inf"), 1) if finite else (float("nan"), 0)
     stable = bool(sign == reference_sign)
     status = status_from_values(residual_ok=bool(residual_ok), finite=finite, sign_ok=stable,
-                                ramp_failed=bool(continuation_failed) and not residual_ok)
+                                ramp_failed=bool(continuation_failed))
     return {"status": status, "stable": stable, "stability_margin": float(margin)}

@@ -57,6 +57,16 @@ def test_failed_continuation_is_reported_as_branch_changed(table2, demo_actuatio
     assert solution.status is cc.SolveStatus.BRANCH_CHANGED and not solution.converged
 
 
+def test_a_root_polished_from_a_stopped_continuation_is_branch_changed(table2, demo_actuation, table3_loads):
+    """The continuation stops early, the final Newton polish from its last point still converges:
+    that root was never carried along the load, so it is BRANCH_CHANGED (as the generated solve
+    says), never CONVERGED with strategy "failed"."""
+    settings = cc.SolverSettings(max_continuation_solves=2, cold_start_load_number=0.0)
+    solution = cc.PCSModel(table2, pieces_per_section=3, settings=settings).solve(demo_actuation, table3_loads)
+    assert solution.strategy == "failed"
+    assert solution.status is cc.SolveStatus.BRANCH_CHANGED and not solution.converged
+
+
 def test_closed_form_model_is_stable(table2, demo_actuation):
     solution = cc.PCCModel(table2).solve(demo_actuation)
     assert solution.status is cc.SolveStatus.CONVERGED and solution.stable
