@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import ctr_casadi as cc
+from ctr_casadi.codegen.backend import using
 from ctr_casadi.numerics.stability import det_sign
 
 #: Tips farther apart than this [m] are different equilibria (converged solves agree to ~1e-12 m).
@@ -52,7 +53,8 @@ class FinePath:
 def fine_load_path(model, generated, actuation: cc.Actuation, loads: cc.Loads, steps: int = FINE_STEPS) -> FinePath:
     """The load applied in ``steps`` increments from the unloaded robot (module docstring)."""
     q, w, p = model.encode(actuation, loads)
-    unloaded = model.solve(actuation, cc.Loads())
+    with using("vm"):
+        unloaded = model.solve(actuation, cc.Loads())
     if not unloaded.converged:
         return FinePath("unloaded-failed")
     jacobian = model.shooting_jacobian_function
@@ -103,7 +105,8 @@ def check_configuration(model, generated, actuation: cc.Actuation, loads: cc.Loa
     """One row: the Python and generated cold solves of (actuation, loads), their statuses and
     outcomes, the tips' distances to each other and to the fine load path, and the times."""
     start = time.perf_counter()
-    python = model.solve(actuation, loads)
+    with using("vm"):  # the Python column is the Python solve, whatever CTR_CASADI_BACKEND says
+        python = model.solve(actuation, loads)
     python_time = time.perf_counter() - start
     start = time.perf_counter()
     generated_solve = generated.solve(actuation, loads)

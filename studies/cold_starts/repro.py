@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 
+from ctr_casadi.codegen.backend import using
+
 from .checks import fine_load_path, outcome
 from .configurations import configurations, study_robots
 from .run import model_pair
@@ -27,7 +29,9 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     actuation, case, loads = configurations(study_robots()[args.robot], max(args.count, args.index + 1), args.seed)[args.index]
     model, generated = model_pair(args.robot, args.model, args.cosserat_steps)
-    python, c = model.solve(actuation, loads), generated.solve(actuation, loads)
+    with using("vm"):  # the Python solve, whatever CTR_CASADI_BACKEND says
+        python = model.solve(actuation, loads)
+    c = generated.solve(actuation, loads)
     fine = fine_load_path(model, generated, actuation, loads)
     print(actuation, f"load case {case}", loads, sep="\n")
     for label, sol in (("python", python), ("C", c)):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 import ctr_casadi as cc
+from ctr_casadi.codegen.backend import using
 from ctr_casadi.description.robot import invalid_actuations
 
 from .checks import BRANCH_TOLERANCE, status_name
@@ -51,11 +52,13 @@ def check_walk(model, robot: StudyRobot, steps: int, check_every: int, seed: int
     rng = np.random.default_rng([seed, 7, robot.robot.n_tubes])
     actuations = [cc.Actuation.from_q(q) for q in random_walk(robot, steps, rng)]
     loads = walk_loads(robot.robot.n_tubes)
-    result = cc.follow_path(model, actuations, loads, progress=False)
+    with using("vm"):  # the walks are the Python solve's (warm steps, snap detection)
+        result = cc.follow_path(model, actuations, loads, progress=False)
     flagged = [step.snap or status_name(step.solution) != "CONVERGED" for step in result.steps]
     agreed_at, silent, disagreements, cold_failed = None, [], 0, 0
     for k in range(0, steps, check_every):
-        cold = model.solve(actuations[k], loads)
+        with using("vm"):
+            cold = model.solve(actuations[k], loads)
         walk = result.steps[k].solution
         if not cold.converged:
             cold_failed += 1
