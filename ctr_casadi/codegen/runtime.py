@@ -22,7 +22,7 @@ import numpy as np
 
 from ..description.loads import Loads
 from ..description.robot import Actuation, Robot, validate_actuations
-from ..models.base import ShapeModel
+from ..models.base import ShapeModel, add_derived_extras
 from ..models.solution import LazySolution, Solution
 from ..numerics.status import SolveStatus
 from .build import Build
@@ -156,7 +156,7 @@ class GeneratedModel:
         strategy = "fast-newton+load-continuation" if out["load_continuation"][0] > 0.5 else "fast-newton"
         # The state matrix's nonzeros, copied now and scattered into the matrix only when read.
         states, pattern = out["states"].copy(), workspace.function.sparsity_out[workspace.function.index_out("states")]
-        extras = {name: np.array(workspace.out(name)) for name in out if name not in _SOLVE_OUTPUTS}
+        extras = add_derived_extras({name: np.array(workspace.out(name)) for name in out if name not in _SOLVE_OUTPUTS})
         return LazySolution.deferred(
             lambda: pattern.dense(states), self.model.state_fields, model=self.model.name,
             tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),

@@ -41,6 +41,15 @@ MAX_NODES_PER_SEGMENT = 10_000
 PIECE_ANGLE_OUTPUT = "piece_angle_squared"
 
 
+def add_derived_extras(extras: dict) -> dict:
+    """``extras`` with what is derived from raw graph outputs: ``max_piece_angle`` [rad] from
+    ``piece_angle_squared`` (compare with physics.PHI_MAX; the graph keeps phi^2 because sqrt has
+    no derivative at 0). Shared by the VM and the compiled solves."""
+    if PIECE_ANGLE_OUTPUT in extras:
+        extras["max_piece_angle"] = float(np.sqrt(np.asarray(extras[PIECE_ANGLE_OUTPUT]).item()))
+    return extras
+
+
 def check_nodes_per_segment(name: str, value) -> int:
     """Validate a steps/pieces-per-segment count: an integer in [1, MAX_NODES_PER_SEGMENT]."""
     return integer(name, value, 1, MAX_NODES_PER_SEGMENT)
@@ -350,9 +359,7 @@ class ShapeModel:
             for key, value in outputs.items()
             if key not in ("residual", "tip_position", "tip_rotation", "states") and key not in skip
         }
-        if PIECE_ANGLE_OUTPUT in extras:
-            # [rad]; compare with physics.PHI_MAX (the graph keeps phi^2: sqrt has no derivative at 0)
-            extras["max_piece_angle"] = float(np.sqrt(extras[PIECE_ANGLE_OUTPUT].item()))
+        add_derived_extras(extras)
         return Solution(
             model=self.name,
             tip_position=np.asarray(outputs["tip_position"]).ravel(),

@@ -393,6 +393,8 @@ def test_cold_start_under_a_large_load_follows_the_load(build_dir):
     cold = generated.solve(actuation, loads)
     assert cold.converged and cold.strategy == "fast-newton+load-continuation"
     np.testing.assert_allclose(cold.tip_position, python.tip_position, atol=1e-9)
+    # the compiled Solution carries the extras the Python one does (the piece-angle guard)
+    assert cold.extras["max_piece_angle"] == pytest.approx(python.extras["max_piece_angle"], rel=1e-9)
     # Without the policy the direct attempt reaches a root on another branch: the branch test
     # (det sign of the shooting Jacobian) says UNSTABLE, and with the fallback on it follows the load.
     q, w, p = model.encode(actuation, loads)
