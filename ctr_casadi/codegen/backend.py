@@ -132,13 +132,15 @@ def using(backend: str):
 
 
 def codegen_settings(model: ShapeModel) -> CodegenSettings:
-    """The library settings that solve like ``model.settings``: its tolerance, iteration cap and
-    cold-start rule, the load ramp only if the model continues."""
+    """The library settings that solve like ``model.settings``: its tolerance, iteration cap,
+    cold-start rule and load-ramp step control (initial steps, corrector iterations, smallest
+    step, the budget of stage solves), the ramp only if the model continues."""
     solver = model.settings
     return CodegenSettings(tolerance=solver.tolerance, max_iter=solver.max_iter,
                            cold_start_load_number=solver.cold_start_load_number,
-                           load_continuation_stages=CodegenSettings().load_continuation_stages
-                           if solver.continuation else 0)
+                           continuation_steps=solver.continuation_steps, corrector_max_iter=solver.corrector_max_iter,
+                           min_continuation_step=solver.min_continuation_step,
+                           load_continuation_stages=solver.max_continuation_solves if solver.continuation else 0)
 
 
 def use_library(model: ShapeModel, generated: GeneratedModel | None) -> None:
