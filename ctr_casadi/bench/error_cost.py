@@ -14,7 +14,7 @@ neighbours. "One residual" is the warm step at an already converged z (one graph
 Error: the largest tip distance to Cosserat with 160 RK4 steps per segment over every 5th path
 point, and J_e (% of l_1). The models have no point-force slots (Table 3 has tip forces only),
 except in the slot rows: 2 slots with the zero-length segments skipped (the default) and
-evaluated (``ShapeModel.skip_empty_segments = False``, the graph before issue 10, item 2).
+evaluated (``ShapeModel.skip_empty_segments = False``: the graph without the zero-length skip).
 
 The slot rows also time the residual alone (one graph evaluation, a library of its own), the
 work a zero-length segment adds to every Newton or chord step.

@@ -18,12 +18,32 @@ from string import Template
 import casadi as ca
 
 from ..description.robot import TUBE_PARAMETERS
-from ..layout.validity import header_lines as validity_header_lines
+from ..layout.validity import REASONS, InvalidInput
 from ..models.base import ShapeModel
-from ..numerics.status import header_lines as status_header_lines
+from ..numerics.status import SolveStatus
 from .settings import CodegenSettings
 
 _TEMPLATES = resources.files(__package__) / "templates"
+
+
+def define_lines(prefix: str, kind: str, intro: str, entries) -> list[str]:
+    """``#define <PREFIX>_<KIND>_<NAME> <value>  /* <comment> */`` for (name, value, comment) entries,
+    after a one-line ``intro`` comment."""
+    up = prefix.upper()
+    return [f"/* {intro} */"] + [f"#define {up}_{kind}_{name} {int(value)}  /* {comment} */"
+                                 for name, value, comment in entries]
+
+
+def status_defines(prefix: str) -> list[str]:
+    """The status codes (``numerics.status.SolveStatus``, ABI: never renumbered) with their reasons."""
+    return define_lines(prefix, "STATUS", "status output (a double holding one of these integers):",
+                        [(s.name, s, s.reason) for s in SolveStatus])
+
+
+def validity_defines(prefix: str) -> list[str]:
+    """The invalid-input bits (``layout.validity.InvalidInput``) with their rules."""
+    return define_lines(prefix, "INVALID", "invalid_input_bits output (a double holding an OR of these):",
+                        [(b.name, b, REASONS[b]) for b in InvalidInput])
 
 
 def template(file: str) -> Template:
@@ -68,8 +88,8 @@ def _fields(model: ShapeModel, prefix: str, settings: CodegenSettings) -> dict:
         "design": ", ".join(f"{v:.17g}" for v in model.robot.design_vector()),
         "p_arg": "" if settings.specialize else "const double *p, ",
         "set_p": "" if settings.specialize else "  ws->arg[i++] = p;\n",
-        "status_defines": "\n".join(status_header_lines(prefix)),
-        "validity_defines": "\n".join(validity_header_lines(prefix)),
+        "status_defines": "\n".join(status_defines(prefix)),
+        "validity_defines": "\n".join(validity_defines(prefix)),
         **_load_offsets(model),
     }
 

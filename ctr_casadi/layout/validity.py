@@ -175,12 +175,3 @@ def check_encoded(q, w, p, n_tubes: int, point_force_slots: int) -> None:
     bits = invalid_bits(q, w, p, n_tubes, point_force_slots)
     if bits:
         raise ValueError(f"invalid input (invalid_input_bits = {int(bits)}): " + "; ".join(reasons(bits)))
-
-
-def header_lines(prefix: str) -> list[str]:
-    """The ``#define <PREFIX>_INVALID_<NAME> <bit value>`` lines (with their rule) for a C header."""
-    up = prefix.upper()
-    lines = ["/* invalid_input_bits output (a double holding an OR of these): */"]
-    for bit in InvalidInput:
-        lines.append(f"#define {up}_INVALID_{bit.name} {int(bit)}  /* {REASONS[bit]} */")
-    return lines

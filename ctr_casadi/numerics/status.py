@@ -85,12 +85,3 @@ def status_from_values(*, residual_ok: bool, finite: bool, sign_ok: bool = True,
     if ramp_failed:
         return S.BRANCH_CHANGED
     return S.ITERATION_LIMIT if finite else S.NON_FINITE
-
-
-def header_lines(prefix: str) -> list[str]:
-    """The ``#define <PREFIX>_STATUS_<NAME> <code>`` lines (with their reason) for a C header."""
-    up = prefix.upper()
-    lines = ["/* status output (a double holding one of these integers): */"]
-    for status in SolveStatus:
-        lines.append(f"#define {up}_STATUS_{status.name} {int(status)}  /* {status.reason} */")
-    return lines

@@ -82,7 +82,7 @@ def test_bad_batch_inputs(model, path):
 
 
 def test_mapped_solve_is_cached_per_settings(table2, table3_loads):
-    """Issue 13 item 2: a strict call after a default one must not reuse the default settings' map
+    """A strict call after a default one must not reuse the default settings' map
     (every solve Function of a model has the same name)."""
     model = cc.CosseratModel(table2, steps_per_segment=STEPS)
     actuations = [cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06))] * 2

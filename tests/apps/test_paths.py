@@ -163,7 +163,7 @@ def test_no_snap_is_flagged_before_there_is_a_reference_rate(table5):
 
 @pytest.mark.parametrize("fy", [0.0, 0.02, 0.2])
 def test_symmetric_fork_is_not_reported_converged(fy):
-    """Issue 13 item 4: at alpha = (pi/2, -pi/2) the cold solve lands on the symmetric shape, whose
+    """At alpha = (pi/2, -pi/2) the cold solve lands on the symmetric shape, whose
     det sign (-1) is not the stable reference's: status UNSTABLE, stable False, never converged."""
     model = cc.CosseratModel(snap_robot(), steps_per_segment=10)
     solution = model.solve(cc.Actuation((math.pi / 2, -math.pi / 2), (0.2, 0.2)), cc.Loads(tip_forces={0: (0.0, fy, 0.0)}))

@@ -74,7 +74,7 @@ def test_non_converged_exit_status(capsys, monkeypatch):
     assert main(SOLVE + TABLE3 + ["--json", "--steps", "10"]) == 1
     printed = json.loads(capsys.readouterr().out)
     assert printed["converged"] is False and printed["status"] == "ITERATION_LIMIT"
-    # the text output says why (issue 13 item 10: it used to print only "converged False")
+    # the text output says why, not only "converged False"
     assert main(SOLVE + TABLE3 + ["--steps", "10"]) == 1
     out = capsys.readouterr().out
     assert "ITERATION_LIMIT" in out and cc.SolveStatus.ITERATION_LIMIT.reason in out

@@ -410,7 +410,7 @@ def test_cold_start_under_a_large_load_follows_the_load(build_dir):
 
 
 def test_cold_solve_follows_the_load_where_python_does():
-    """Issue 13 item 5: a random Table 2 configuration under forces up to 2x the Table 3
+    """A random Table 2 configuration under forces up to 2x the Table 3
     magnitudes (load number 83) converges in Python by load continuation; the fixed 32-stage ramp
     of the generated solve gave up on it, the adaptive ramp follows it to the same root."""
     model = cc.PCSModel(cc.presets.table2())

@@ -1,4 +1,4 @@
-"""Issue 13 items 1 and 4 through the compiled C: invalid raw inputs come back INVALID_INPUT with
+"""Through the compiled C: invalid raw inputs come back INVALID_INPUT with
 their bit (nothing solved), the symmetric fork comes back UNSTABLE, and the controller header
 documents the codes."""
 
@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
+from ctr_casadi.codegen.header import status_defines
 from ctr_casadi.layout.validity import InvalidInput
 
 SLOT_S = 3 * 3 + 3  # first point-force slot's s in w of a 3-tube model (LoadVector)
@@ -94,3 +95,9 @@ def test_compiled_warm_solve_defers_its_margin(table2, demo_actuation, table3_lo
         assert warm.stability_margin == pytest.approx(model.stability_margin(warm), rel=1e-9)
         assert pickle.loads(pickle.dumps(warm)).stability_margin == warm.stability_margin
     assert cold.stable is True and cold.stability_margin > 0
+
+
+def test_status_defines_list_every_code():
+    text = "\n".join(status_defines("ctr"))
+    for status in cc.SolveStatus:
+        assert f"#define CTR_STATUS_{status.name} {int(status)}" in text

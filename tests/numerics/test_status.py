@@ -5,7 +5,7 @@ import itertools
 import casadi as ca
 import pytest
 
-from ctr_casadi.numerics.status import SolveStatus, header_lines, status_expression, status_from_values
+from ctr_casadi.numerics.status import SolveStatus, status_expression, status_from_values
 
 
 def test_codes_are_the_abi_values():
@@ -28,9 +28,3 @@ def test_symbolic_rule_matches_python_rule(bits, finite, ok, sign, ramp):
     python = status_from_values(residual_ok=bool(ok), finite=bool(finite), sign_ok=bool(sign),
                                 ramp_failed=bool(ramp), invalid_bits=bits)
     assert symbolic == int(python)
-
-
-def test_header_lines_define_every_code():
-    text = "\n".join(header_lines("ctr"))
-    for status in SolveStatus:
-        assert f"#define CTR_STATUS_{status.name} {int(status)}" in text
