@@ -140,6 +140,7 @@ def codegen_settings(model: ShapeModel) -> CodegenSettings:
                            cold_start_load_number=solver.cold_start_load_number,
                            continuation_steps=solver.continuation_steps, corrector_max_iter=solver.corrector_max_iter,
                            min_continuation_step=solver.min_continuation_step,
+                           max_corrector_ratio=solver.max_corrector_ratio,
                            load_continuation_stages=solver.max_continuation_solves if solver.continuation else 0)
 
 

@@ -4,21 +4,23 @@ a fold of stage attempts, so that a generated cold solve follows the load as the
 ``ramp(z_start, q, w0, w1, p) -> (z, reached, solves)`` moves the load from w0 (solved by z_start)
 to w1. It carries
 
-    S = [t, dt, t_prev, has_prev, done, failed, solves, sign0, z, z_prev]
+    S = [t, dt, done, failed, solves, sign0, z, dz/dt]
 
 through ``load_continuation_stages`` attempts (``Function.fold``: a loop in C, its size does not
 grow with the count), each a short-circuiting conditional that is skipped once the ramp reached
 t = 1 or failed. An attempt, with the rules of the Python continuation:
 
     t_next = min(1, t + dt); w = w0 + t_next (w1 - w0)
-    z_pred = z + (z - z_prev)(t_next - t)/(t - t_prev)   (secant; z on the first stage)
+    z_pred = z + (t_next - t) dz/dt                         (the exact tangent at z)
     z_try  = fast_newton(z_pred) with at most ``corrector_max_iter`` iterations
-    accepted iff max|r(z_try)| <= tolerance, finite, and sign det(dr/dz)(z_try) == sign0 (the start's)
-    accepted: t_prev, z_prev, t, z = t, z, t_next, z_try; dt = min(1.5 dt, 1 - t) if t < 1
+    accepted iff max|r(z_try)| <= tolerance, finite, sign det(dr/dz)(z_try) == sign0 (the start's)
+             and max|z_try - z_pred| <= ratio (max|z_pred - z| + floor)   (``continuation``)
+    accepted: t, z, dz/dt = t_next, z_try, -J(z_try)^-1 dr/dw (w1 - w0); dt = min(1.5 dt, 1 - t)
     rejected: dt = dt / 2, and the ramp fails once dt < ``min_continuation_step``
 
 The first step is 1 / ``continuation_steps``. The det sign comes from a factorization
-(``det_sign``), the Jacobian from the rootfinder's own Jacobian Function (the same C).
+(``det_sign``), the Jacobian from the rootfinder's own Jacobian Function (the same C), dr/dw (w1 -
+w0) from one forward derivative of the residual graph.
 """
 
 from __future__ import annotations
@@ -26,32 +28,59 @@ from __future__ import annotations
 import casadi as ca
 
 from ..models.base import ShapeModel
+from ..numerics.continuation import DISTANCE_FLOOR
 from ..numerics.convergence import symbolic_is_converged, symbolic_residual_norm
 from .det_sign import det_sign
 from .settings import CodegenSettings
 
-_STATE = ("t", "dt", "t_prev", "has_prev", "done", "failed", "solves", "sign0")
+_STATE = ("t", "dt", "done", "failed", "solves", "sign0")
 
 
 def _slices(n_z: int) -> dict:
     out = {name: slice(k, k + 1) for k, name in enumerate(_STATE)}
     out["z"] = slice(len(_STATE), len(_STATE) + n_z)
-    out["z_prev"] = slice(len(_STATE) + n_z, len(_STATE) + 2 * n_z)
+    out["tangent"] = slice(len(_STATE) + n_z, len(_STATE) + 2 * n_z)
     return out
 
 
 def root_test(jacobian_and_residual: ca.Function, tolerance: float, z, q, w, p):
     """(converged flag, det sign) at z: one evaluation of (dr/dz, r)."""
+    ok, sign, _ = _root_test_and_jacobian(jacobian_and_residual, tolerance, z, q, w, p)
+    return ok, sign
+
+
+def _root_test_and_jacobian(jacobian_and_residual: ca.Function, tolerance: float, z, q, w, p):
     jacobian, residual = jacobian_and_residual(z, q, w, p)
     ok = symbolic_is_converged(symbolic_residual_norm(residual, z), tolerance)
-    return ok, det_sign(jacobian)
+    return ok, det_sign(jacobian), jacobian
 
 
-def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Function, test) -> ca.Function:
+def load_rate_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """``rate(z, q, w, p, dw) = d residual / d w . dw``: one forward derivative of the residual
+    graph (the generated C of the graph's forward mode)."""
+    graph = model.graph_with_directions(settings.derivative_directions, residual_only=True)
+    z, q, w, p = (ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(4))
+    dw = ca.MX.sym("dw", graph.sparsity_in(2))
+    return ca.Function(model.name + "_load_rate", [z, q, w, p, dw], [ca.jtimes(graph(z, q, w, p), w, dw)])
+
+
+def _tangent(rate: ca.Function, jacobian, z, q, w, p, dw):
+    """dz/dt = -J^-1 dr/dw . dw at a root z (``continuation``); zero where it is not finite (a
+    singular J: the predictor is then the last root, as in the Python loop)."""
+    tangent = -ca.solve(jacobian, rate(z, q, w, p, dw))
+    return ca.if_else(_inf_norm(tangent) < ca.inf, tangent, ca.DM.zeros(z.sparsity()))
+
+
+def _inf_norm(v):
+    return ca.mmax(ca.fabs(v)) if v.numel() else ca.MX(0)
+
+
+def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Function, test,
+             rate: ca.Function) -> ca.Function:
     """One stage attempt S -> S (module docstring), skipped once done or failed."""
     n_z = model.n_unknowns
     at = _slices(n_z)
-    size = at["z_prev"].stop
+    size = at["tangent"].stop
     graph = model.graph
     n_c = graph.size1_in(1) + 2 * graph.size1_in(2) + graph.size1_in(3)
 
@@ -65,22 +94,23 @@ def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Functio
     S, c = symbols()
     q, w0, w1, p = split(c)
     g = {name: S[s] for name, s in at.items()}
-    t, dt = g["t"], g["dt"]
+    t, dt, z = g["t"], g["dt"], g["z"]
     t_next = ca.fmin(1, t + dt)
-    gap = ca.if_else(g["has_prev"], t - g["t_prev"], 1)
-    z_pred = ca.if_else(g["has_prev"], g["z"] + (g["z"] - g["z_prev"]) * ((t_next - t) / gap), g["z"])
+    z_pred = z + (t_next - t) * g["tangent"]
     w = w0 + t_next * (w1 - w0)
     z_try = corrector(z_pred, q, w, p)
-    converged, sign = test(z_try, q, w, p)
-    ok = ca.logic_and(converged, sign == g["sign0"])
+    converged, sign, jacobian = test(z_try, q, w, p)
+    close = _inf_norm(z_try - z_pred) <= settings.max_corrector_ratio * (
+        _inf_norm(z_pred - z) + DISTANCE_FLOOR * (1 + _inf_norm(z)))
+    ok = ca.logic_and(ca.logic_and(converged, sign == g["sign0"]), close)
     t_new = ca.if_else(ok, t_next, t)
     dt_new = ca.if_else(ok, ca.if_else(t_new < 1, ca.fmin(1.5 * dt, 1 - t_new), dt), dt / 2)
     done = t_new >= 1
-    values = {"t": t_new, "dt": dt_new, "t_prev": ca.if_else(ok, t, g["t_prev"]),
-              "has_prev": ca.if_else(ok, 1, g["has_prev"]), "done": done,
+    tangent_try = _tangent(rate, jacobian, z_try, q, w, p, w1 - w0)
+    values = {"t": t_new, "dt": dt_new, "done": done,
               "failed": ca.logic_and(ca.logic_not(done), dt_new < settings.min_continuation_step),
-              "solves": g["solves"] + 1, "sign0": g["sign0"], "z": ca.if_else(ok, z_try, g["z"]),
-              "z_prev": ca.if_else(ok, g["z"], g["z_prev"])}
+              "solves": g["solves"] + 1, "sign0": g["sign0"], "z": ca.if_else(ok, z_try, z),
+              "tangent": ca.if_else(ok, tangent_try, g["tangent"])}
     name = model.name + "_ramp_attempt"
     active = ca.Function(name + "_active", [S, c], [ca.vertcat(*[values[k] for k in at])])
     S2, c2 = symbols()
@@ -98,21 +128,25 @@ def ramp_function(model: ShapeModel, settings: CodegenSettings, corrector: ca.Fu
     (dr/dz, r)."""
     cache = model.__dict__.setdefault("_codegen_ramps", {})
     key = (settings.tolerance, settings.corrector_max_iter, settings.load_continuation_stages,
-           settings.continuation_steps, settings.min_continuation_step, settings.derivative_directions)
+           settings.continuation_steps, settings.min_continuation_step, settings.max_corrector_ratio,
+           settings.derivative_directions)
     if key in cache:
         return cache[key]
 
     def test(z, q, w, p):
-        return root_test(jacobian_and_residual, settings.tolerance, z, q, w, p)
+        return _root_test_and_jacobian(jacobian_and_residual, settings.tolerance, z, q, w, p)
 
-    attempt = _attempt(model, settings, corrector, test)
+    rate = load_rate_function(model, settings)
+    attempt = _attempt(model, settings, corrector, test, rate)
     folded = attempt.fold(settings.load_continuation_stages)
     graph, n_z = model.graph, model.n_unknowns
     z_start, q = ca.MX.sym("z_start", n_z), ca.MX.sym("q", graph.sparsity_in(1))
     w0, w1, p = ca.MX.sym("w0", graph.sparsity_in(2)), ca.MX.sym("w1", graph.sparsity_in(2)), ca.MX.sym(
         "p", graph.sparsity_in(3))
-    _, sign0 = test(z_start, q, w0, p)
-    start = ca.vertcat(0, 1.0 / settings.continuation_steps, 0, 0, 0, 0, 0, sign0, z_start, z_start)
+    _, sign0, jacobian0 = test(z_start, q, w0, p)
+    # a singular start (sign 0) has no tangent: predict the start itself, as the Python loop does
+    tangent0 = ca.if_else(sign0 != 0, _tangent(rate, jacobian0, z_start, q, w0, p, w1 - w0), ca.DM.zeros(n_z))
+    start = ca.vertcat(0, 1.0 / settings.continuation_steps, 0, 0, 0, sign0, z_start, tangent0)
     context = ca.repmat(ca.vertcat(q, w0, w1, p), 1, settings.load_continuation_stages)
     final = folded(start, context)
     at = _slices(n_z)

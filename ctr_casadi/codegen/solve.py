@@ -10,11 +10,11 @@ its own result and reports the max-abs residual (THE convergence rule of
 against ``model.reference_det_sign``, and from them the ``status`` (``numerics.status``);
 ``converged`` is status == CONVERGED.
 
-If that first solve fails, finds a loaded root on the unstable branch, or the guess is all zeros
-and the load number exceeds ``cold_start_load_number`` (the Python solve's cold-start policy), a
-short-circuiting fallback solves the unloaded robot from the guess and follows the load with the
-adaptive ramp of ``codegen.ramp`` (the Python continuation's rules), then polishes at the full
-load; the ``load_continuation`` output says it was used, and a ramp that fell short is
+If that first solve fails or finds a loaded root on the unstable branch, a short-circuiting
+fallback solves the unloaded robot from the guess and follows the load with the adaptive ramp of
+``codegen.ramp`` (the Python continuation's rules), then polishes at the full load. If the guess
+is all zeros and the load number exceeds ``cold_start_load_number`` (the Python solve's cold-start
+policy), the first solve is skipped (not computed) and the fallback runs directly; the ``load_continuation`` output says it was used, and a ramp that fell short is
 BRANCH_CHANGED.
 
 With ``chord_iterations`` > 0 a chord Newton (one Jacobian at the guess) runs first, and the
@@ -156,37 +156,40 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
 
 
 def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
-    """fast_newton from z0, then (if it failed, if it found a loaded root on the unstable branch,
-    or on a cold start under a large load) the load ramp; returns ``output_names`` +
-    [load_continuation, status]. The ramp is a short-circuiting conditional, so a converged first
-    solve pays nothing for it. The same policy as the Python solve."""
-    first = _judged(model, settings, rootfinder(model, settings)(z0, q, w, p), q, w, p)
+    """fast_newton from z0, then (if it failed, or found a loaded root on the unstable branch) the
+    load ramp; on a cold start under a large load the ramp only (direct Newton from zero can
+    converge to an unstable, looped equilibrium: the Python solve's ``follow_load``). Returns
+    ``output_names`` + [load_continuation, status]. Both are short-circuiting conditionals: a
+    converged first solve pays nothing for the ramp, a cold heavy one nothing for the first solve."""
     if not settings.load_continuation_stages:
+        first = _judged(model, settings, rootfinder(model, settings)(z0, q, w, p), q, w, p)
         return [*first[:-1], ca.MX(0), first[-1]]
     inputs = solve_inputs(model.graph)
-    final = _load_ramp(model, settings, *inputs)
-    names = (model.name + "_fallback", model.name + "_load_continuation", model.name + "_keep")
-    run = final[:-1] + [ca.MX(1), final[-1]]
-    switch = _fallback_switch(names, inputs, run, first)
     # Cold start under a large load: follow the load instead of trusting direct Newton (the
     # same policy as the Python solve, with the same load number Function).
     cold = ca.norm_inf(z0) == 0 if z0.numel() else ca.MX(1)
     heavy = model.load_number_function(q, w, p) > settings.cold_start_load_number
+    skip_first = ca.logic_and(cold, heavy)
+    direct = _judged(model, settings, rootfinder(model, settings)(inputs[0], *inputs[1:]), *inputs[1:])
+    # what a skipped first solve "returns": not converged, so the ramp runs
+    skipped = [ca.MX(ca.DM.nan(v.sparsity())) for v in direct[:-2]] + [ca.MX(0), ca.MX(int(SolveStatus.ITERATION_LIMIT))]
+    names = (model.name + "_direct_switch", model.name + "_direct", model.name + "_direct_skip")
+    first = list(short_circuit(names, inputs, direct, [], "skip", keep_extra=skipped)(skip_first, z0, q, w, p))
     loaded = ca.norm_inf(w - _unloaded(model, w)) > 0
-    stable_enough = ca.logic_or(first[-1] == int(SolveStatus.CONVERGED),
-                                ca.logic_and(ca.logic_not(loaded), first[-1] == int(SolveStatus.UNSTABLE)))
-    use_first = ca.logic_and(stable_enough, ca.logic_not(ca.logic_and(cold, heavy)))
-    return list(switch(use_first, z0, q, w, p, *first))
+    use_first = ca.logic_or(first[-1] == int(SolveStatus.CONVERGED),
+                            ca.logic_and(ca.logic_not(loaded), first[-1] == int(SolveStatus.UNSTABLE)))
+    names = (model.name + "_fallback", model.name + "_load_continuation", model.name + "_keep")
+    return _or_fallback(names, inputs, _load_ramp(model, settings, *inputs), ca.MX(1), first, use_first, (z0, q, w, p))
 
 
-def _fallback_switch(names, inputs, run, first) -> ca.Function:
-    """``switch(use_first, *inputs, *first)``: ``first`` (+ load_continuation 0, its status last)
-    if use_first, else ``run`` (the fallback, computed only then)."""
-    switch_name, run_name, keep_name = names
-    held = [ca.MX.sym(f"first_{k}", v.sparsity()) for k, v in enumerate(first)]
-    fallback = ca.Function(run_name, [*inputs, *held], list(run))
-    keep = ca.Function(keep_name, [*inputs, *held], held[:-1] + [ca.MX(0), held[-1]])
-    return ca.Function.conditional(switch_name, [fallback], keep)
+def _or_fallback(names, inputs, fallback: list, fallback_flag, first: list, use_first, args) -> list:
+    """``first`` (judged outputs, status last) with load_continuation 0 if ``use_first``, else
+    ``fallback`` (a function of ``inputs``, computed only then) with ``fallback_flag``, the
+    switch called on ``args``; returns ``output_names`` + [load_continuation, status]."""
+    # the flag goes after the status in both branches, then moves before it
+    switch = short_circuit(names, inputs, [*fallback, fallback_flag], first, "first", keep_extra=(ca.MX(0),))
+    *rest, status, load_continuation = switch(use_first, *args, *first)
+    return [*rest, load_continuation, status]
 
 
 def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -202,15 +205,15 @@ def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p
         z = z - ca.solve(jacobian0, residual_nd(z, q, w, p))
     chord = _judged(model, settings, z, q, w, p)
     names = (model.name + "_chord_switch", model.name + "_chord_fallback", model.name + "_chord_keep")
-    switch = _fallback_switch(names, inputs, newton(*inputs), chord)
-    return list(switch(chord[-2], z0, q, w, p, *chord))
+    *fallback, load_continuation, status = newton(*inputs)
+    return _or_fallback(names, inputs, [*fallback, status], load_continuation, chord, chord[-2], (z0, q, w, p))
 
 
 #: The ``CodegenSettings`` fields the solve Functions depend on (the others choose roles,
 #: configure the warm step or the compiler).
 SOLVE_FIELDS = ("tolerance", "max_iter", "specialize", "load_continuation_stages", "cold_start_load_number",
                 "chord_iterations", "derivative_directions", "continuation_steps", "corrector_max_iter",
-                "min_continuation_step")
+                "min_continuation_step", "max_corrector_ratio")
 
 
 def solve_settings(settings: CodegenSettings) -> CodegenSettings:

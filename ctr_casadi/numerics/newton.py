@@ -48,6 +48,9 @@ class SolverSettings:
     """Cap on rootfinder calls in one continuation (steps are halved on failure)."""
     min_continuation_step: float = setting(1e-3, number(0.0, 1.0, low_open=True))
     """Smallest continuation step (fraction of the path); a path that needs less has a fold."""
+    max_corrector_ratio: float = setting(0.5, positive())
+    """A continuation step whose corrector lands farther from the tangent prediction than this
+    times the predictor step is rejected and halved (``continuation``: it jumped branches)."""
 
     def __post_init__(self):
         validate_fields(self)
@@ -55,7 +58,7 @@ class SolverSettings:
     @property
     def continuation_rules(self) -> ContinuationRules:
         return ContinuationRules(self.continuation_steps, self.corrector_max_iter, self.max_continuation_solves,
-                                 self.min_continuation_step)
+                                 self.min_continuation_step, self.max_corrector_ratio)
 
 
 @dataclass
@@ -81,6 +84,7 @@ class NewtonSolver:
         self.settings = settings or SolverSettings()
         self.residual_function = residual_function
         self._jacobian_function = jacobian_function
+        self._rate_function = None
         # One rootfinder call at a time: CasADi's rootfinder is not safe to call from several
         # threads at once (it crashed), and its stats() are those of the latest call.
         self._lock = threading.Lock()
@@ -124,11 +128,33 @@ class NewtonSolver:
         """Sign of det(d residual / d z): constant along a branch, flips at a fold or snap."""
         return det_sign(self.jacobian(z, q, w, p))
 
+    def _residual_rate(self, z, q, w, p, dq, dw) -> np.ndarray:
+        """d residual / d(q, w) . (dq, dw) at z (one forward derivative of the residual)."""
+        if self._rate_function is None:
+            f = self.residual_function
+            z_, q_, w_, p_ = (ca.MX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(4))
+            dq_, dw_ = ca.MX.sym("dq", f.sparsity_in(1)), ca.MX.sym("dw", f.sparsity_in(2))
+            rate = ca.jtimes(f(z_, q_, w_, p_), ca.vertcat(q_, w_), ca.vertcat(dq_, dw_))
+            self._rate_function = ca.Function(f.name() + "_rate", [z_, q_, w_, p_, dq_, dw_], [rate])
+        return np.asarray(self._rate_function(z, q, w, p, dq, dw), dtype=float).ravel()
+
+    def path_point(self, z, q, w, p, dq, dw) -> tuple[int, np.ndarray]:
+        """(sign det J, dz/dt) at a root z of (q, w) on the path whose (q, w) move by (dq, dw) per
+        unit t: dz/dt = -J^-1 d residual / d(q, w) . (dq, dw) (``continuation``); a zero tangent
+        where J is singular (the predictor is then the last root, as a secant's first step)."""
+        jacobian = self.jacobian(z, q, w, p)
+        sign = det_sign(jacobian)
+        if sign == 0:
+            return 0, np.zeros_like(np.asarray(z, dtype=float))
+        tangent = -np.linalg.solve(jacobian, self._residual_rate(z, q, w, p, dq, dw))
+        return sign, tangent if np.all(np.isfinite(tangent)) else np.zeros_like(tangent)
+
     def _continue(self, z, start, end, p):
         """``continuation.follow`` from ``start`` = (q0, w0) to ``end`` with this solver."""
+        dq, dw = (np.asarray(b, dtype=float) - np.asarray(a, dtype=float) for a, b in zip(start, end))
         result = follow(
             lambda z0, q, w: self._newton(z0, q, w, p),
-            lambda z0, q, w: self._det_sign(z0, q, w, p),
+            lambda z0, q, w: self.path_point(z0, q, w, p, dq, dw),
             z, start, end, self.settings.continuation_rules,
         )
         return result.unknowns, result.completed, result.iterations

@@ -346,7 +346,7 @@ def test_fallback_is_the_python_continuation(model, stages):
     newton = cc.codegen.rootfinder(model, settings)
     corrector = cc.codegen.rootfinder(model, settings, max_iter=settings.corrector_max_iter)
     rules = ContinuationRules(settings.continuation_steps, settings.corrector_max_iter, stages,
-                              settings.min_continuation_step)
+                              settings.min_continuation_step, settings.max_corrector_ratio)
     loads = cc.presets.table3_loads()
     actuations = ACTUATIONS + [cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
                                             beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
@@ -366,7 +366,9 @@ def test_fallback_is_the_python_continuation(model, stages):
         w_free = model.unloaded_load_vector(loads)
         z_free = np.asarray(newton(model.default_guess(q, w, p), q, w_free, p)).ravel()
         assert is_converged(residual_norm(model.residual_function(z_free, q, w_free, p), z_free), settings.tolerance)
-        path = follow(correct, lambda z, q_, w_: det_sign(model, z, q_, w_, p), z_free, (q, w_free), (q, w), rules)
+        dq, dw = np.zeros_like(q), np.asarray(w) - np.asarray(w_free)
+        path = follow(correct, lambda z, q_, w_: model.solver.path_point(z, q_, w_, p, dq, dw), z_free, (q, w_free),
+                      (q, w), rules)
         z = np.asarray(newton(path.unknowns, q, w, p)).ravel()
         np.testing.assert_allclose(np.asarray(named["z"]).ravel(), z, rtol=0, atol=1e-10)
         norm = residual_norm(model.residual_function(z, q, w, p), z)

@@ -86,16 +86,19 @@ def test_configurations_are_valid_and_reproducible():
         assert np.ptp([a.alpha[0] for a, _, _ in drawn]) > 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="known: the generated load ramp accepts a stage that jumps across two folds onto "
-                                       "another stable branch (same det sign); studies/cold_starts/README.md, OFF_PATH")
 @pytest.mark.parametrize("index", [71, 306])
 def test_generated_cold_solve_follows_the_load_path(index):
-    """Two of the full run's OFF_PATH configurations (Table 2, PCS): the generated cold solve must
-    land where the 400-step load path does, as the Python solve does."""
+    """Two configurations (Table 2, PCS) where the generated load ramp used to accept a stage that
+    jumped across two folds onto another stable branch (same det sign), 32 and 14 mm away: the
+    corrector-distance rule of the continuation rejects such a stage. Where the 400-step load
+    path decides (71), both solves land at its end; where it does not (306: the slow path meets
+    an unstable stage itself), the generated solve lands where the Python solve does."""
     robot = study_robots()["table2"]
     actuation, _, loads = configurations(robot, 5000, seed=0)[index]
     model, generated = run.model_pair("table2", "pcs", 40)
     fine = checks.fine_load_path(model, generated, actuation, loads)
-    assert fine.decided
-    assert checks.outcome(model.solve(actuation, loads), model, fine) == "ok"
-    assert checks.outcome(generated.solve(actuation, loads), model, fine) == "ok"
+    python, c = model.solve(actuation, loads), generated.solve(actuation, loads)
+    assert checks.outcome(python, model, fine) == "ok"
+    assert checks.outcome(c, model, fine) == "ok"
+    if not fine.decided:
+        np.testing.assert_allclose(c.tip_position, python.tip_position, rtol=0, atol=1e-9)
