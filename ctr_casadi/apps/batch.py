@@ -11,8 +11,11 @@ configuration; they are checked vectorized, by the rules of ``Actuation.validate
   it (cached by hash);
 * a ``GeneratedModel`` with ``guesses``: each configuration by ``<name>_solve_tip`` from its own
   guess (the same iterates as one-by-one ``GeneratedModel.solve`` calls), in threads;
-* a ``ShapeModel``: CasADi's virtual machine maps the solve Function (``Function.map``, threads),
-  each configuration from its guess (default: the model's default guess).
+* a ``ShapeModel`` without ``settings``: where the compiled backend runs (``codegen.backend``,
+  as for ``model.solve``), the model's library, as a ``GeneratedModel`` above;
+* a ``ShapeModel`` with ``settings``, or in the VM: CasADi's virtual machine maps the solve
+  Function (``Function.map``, threads), each configuration from its guess (default: the model's
+  default guess).
 
 Every row reports its own ``status`` (``SolveStatus``) and ``converged`` flag (status CONVERGED:
 max|residual| <= tolerance at the returned z, finite, det sign of the stable branch); nothing is
@@ -28,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen import CodegenSettings, GeneratedModel, solve_functions
+from ..codegen.backend import compiled_library
 from ..codegen.solve import solve_settings
 from ..description.loads import Loads
 from ..description.robot import Actuation, validate_actuations
@@ -193,8 +197,8 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
                 weights=None) -> BatchResult:
     """Solve every configuration of ``actuations`` under ``loads`` (module docstring).
 
-    ``model``: a ``GeneratedModel`` (compiled C through ctypes) or a ``ShapeModel`` (CasADi
-    virtual machine). ``actuations``: (K, 2n) array [alpha | beta], or a sequence of
+    ``model``: a ``GeneratedModel`` (compiled C through ctypes) or a ``ShapeModel`` (its compiled
+    library where the compiled backend runs and ``settings`` is None, else CasADi's virtual machine). ``actuations``: (K, 2n) array [alpha | beta], or a sequence of
     ``Actuation``. ``loads``: None, one ``Loads`` or load vector (n_w,), a (K, n_w) array, or one
     ``Loads`` per configuration. ``guesses``: None, one guess for all, or (K, n_z); with a
     ``GeneratedModel`` they switch the chain off (each row is solved from its guess).
@@ -207,6 +211,8 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
         shape_model = model.model
     elif isinstance(model, ShapeModel):
         shape_model = model
+        library = compiled_library(shape_model) if settings is None else None
+        model = shape_model if library is None else library
     else:
         raise ValueError(f"model must be a ShapeModel or GeneratedModel, got {type(model).__name__}")
     if isinstance(threads, bool) or int(threads) != threads or threads < 1:

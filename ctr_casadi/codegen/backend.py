@@ -370,6 +370,14 @@ class CompiledBackend:
         return library.generated.tip_jacobians(solution, robot)
 
 
+def compiled_library(model: ShapeModel) -> GeneratedModel | None:
+    """The library the compiled backend serves ``model`` from (found or built on first use, as
+    for ``model.solve``), or None where the VM runs (backend "vm", no compiler, no unknowns)."""
+    backend = backends.registered()
+    library = backend.library(model) if isinstance(backend, CompiledBackend) else None
+    return None if library is None else library.generated
+
+
 def register(generate) -> CompiledBackend:
     """Register the compiled backend, building with ``generate`` (``codegen.generate``), with
     ``models.backends``; ``codegen/__init__`` calls it on import. Returns it."""

@@ -50,6 +50,22 @@ def assert_same_roots(batch, reference):
     assert (batch.residual_norm <= 1e-9).all()
 
 
+def test_a_plain_model_batches_through_its_compiled_library(model, chained):
+    # Where the compiled backend runs, solve_batch(ShapeModel) uses the model's library (here the
+    # one the backend is told to serve, so nothing is built); with settings, or in the VM, the map.
+    Q = configurations(20, 4, model.robot)
+    try:
+        cc.codegen.backend.use_library(model, chained)
+        with cc.codegen.backend.using("c"):
+            compiled = solve_batch(model, Q, tip_load())
+            mapped = solve_batch(model, Q, tip_load(), settings=cc.codegen.CodegenSettings())
+        vm = solve_batch(model, Q, tip_load())
+    finally:
+        cc.codegen.backend.use_library(model, None)
+    assert compiled.method == "chain" and mapped.method == "map" and vm.method == "map"
+    assert_same_roots(compiled, vm)
+
+
 def test_chain_equals_one_by_one_solves(model, chained):
     # 2 chunks of 300 rows: a full block of 256 and a partial one each.
     assert chained.compiled("batch_chain").sparsity_in[0].ncol == 256
