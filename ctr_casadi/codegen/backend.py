@@ -52,6 +52,7 @@ from ..numerics.stability import det_sign, stability_margin
 from ..numerics.status import SolveStatus
 from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
 from .runtime import GeneratedModel
+from .stepper import _STATUS_BY_VALUE
 from .settings import CodegenSettings, find_compiler
 
 #: Environment variable that chooses the backend when ``BackendSettings.backend`` is None.
@@ -231,25 +232,34 @@ class _ModelLibrary:
         return local.stepper, local.latest
 
     def warm_solve(self, actuation, loads, guess):
-        """One warm step from ``guess`` (module docstring) as a ``Solution``."""
+        """One warm step from ``guess`` (module docstring) as a ``Solution``, judged: ``stable``
+        from the step's branch test (its carried matrix), ``stability_margin`` from the exact
+        shooting Jacobian when first read (it costs more than the step)."""
         start = time.perf_counter()
         q, w = self.inputs.encode(actuation, loads)
         stepper, latest = self.stepper()
         if not _same_vector(guess, latest):
             stepper.reset(self.model._check_guess(guess))
-        step = stepper.step(q, w)
-        if step.status is SolveStatus.INVALID_INPUT:
+        (z, tip_position, tip_rotation, _), (converged, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
+        status = _STATUS_BY_VALUE[int(status[0])]
+        if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None
             self.inputs.reject(actuation, loads)
         elapsed = time.perf_counter() - start
-        z, converged = step.z.copy(), step.converged
-        self.local.latest = step.z if converged else None  # the stepper's own buffer: what it starts from
-        return self.make_solution(
-            _GraphStates(self, z, q, w), tip_position=step.tip_position.copy(), tip_rotation=step.tip_rotation.copy(),
-            converged=converged, status=step.status, residual_norm=step.residual_norm, iterations=step.chord_steps,
-            unknowns=z,
-            strategy=STRATEGIES[step.stage] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
-            loads=loads)
+        self.local.latest = z if status is SolveStatus.CONVERGED else None  # the stepper's buffer: what it starts from
+        z = z.copy()
+        converged = status is SolveStatus.CONVERGED
+        # judged here: ``stable`` from the step's branch test (its carried matrix), the margin from
+        # the exact shooting Jacobian when first read (it costs more than the step)
+        judged = (status is SolveStatus.CONVERGED or status is SolveStatus.UNSTABLE) and z.size
+        solution = self.make_solution(
+            _GraphStates(self, z, q, w), tip_position=tip_position.copy(), tip_rotation=tip_rotation.copy(),
+            converged=converged, status=status, residual_norm=float(norm[0]), iterations=int(chord[0]), unknowns=z,
+            strategy=STRATEGIES[int(stage[0])] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
+            loads=loads, stable=converged if judged else None)
+        if judged:
+            solution.defer_stability_margin(_ShootingMargin(self, z, q, w))
+        return solution
 
     def solve(self, actuation, loads, guess, robot):
         """The compiled solve, or None (a specialized library cannot take another robot)."""
@@ -264,6 +274,21 @@ def _same_vector(guess, latest) -> bool:
     """Whether ``guess`` holds exactly the numbers of ``latest`` (a float64 vector or None)."""
     return (latest is not None and isinstance(guess, np.ndarray) and guess.dtype == latest.dtype
             and guess.shape == latest.shape and guess.tobytes() == latest.tobytes())
+
+
+class _ShootingMargin:
+    """The stability margin at one warm step's (z, q, w): the smallest singular value of the
+    compiled exact shooting Jacobian, evaluated when first read."""
+
+    __slots__ = ("library", "z", "q", "w")
+
+    def __init__(self, library: _ModelLibrary, z, q, w):
+        self.library, self.z, self.q, self.w = library, z, q, w
+
+    def __call__(self) -> float:
+        generated = self.library.generated
+        workspace = generated.evaluate("shooting_jacobian", z=self.z, q=self.q, w=self.w, p=generated.design_vector)
+        return stability_margin(np.array(workspace.out("jacobian")))
 
 
 class _GraphStates:
@@ -320,9 +345,12 @@ class CompiledBackend:
         library = self.library(model)
         if library is None:
             return None
-        solution = library.solve(actuation, loads, guess, robot)
-        if solution is not None:
-            self._judge(model, solution, robot)
+        if guess is not None and robot is None and library.warm:
+            solution = library.warm_solve(actuation, loads, guess)  # judged by the step
+        else:
+            solution = library.solve(actuation, loads, guess, robot)
+            if solution is not None:
+                self._judge(model, solution, robot)
         if solution is None or not solution.converged and backend_settings().rescue_in_vm:
             return None  # ShapeModel.solve goes on in the VM
         return solution
@@ -332,12 +360,6 @@ class CompiledBackend:
         exact shooting Jacobian at it (``<name>_shooting_jacobian``); a CONVERGED root whose det sign
         is not the reference's becomes UNSTABLE (the warm step judges by its carried matrix)."""
         if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE) or not solution.unknowns.size:
-            return
-        if solution.strategy.startswith("warm-step"):
-            # the warm step judged the branch by its carried matrix; the exact Jacobian (more than
-            # the step costs) only when the margin is read
-            solution.stable = solution.status is SolveStatus.CONVERGED
-            solution.defer_stability_margin(lambda: stability_margin(self.shooting_jacobian(model, solution, robot)))
             return
         jacobian = self.shooting_jacobian(model, solution, robot)
         if jacobian is None:

@@ -18,6 +18,10 @@ from ..models.solution import LazySolution
 from ..numerics.status import SolveStatus
 from .ctypes_api import CompiledFunction, pointer_tables
 
+#: Status by its numeric value (an indexed tuple: the enum's own lookup costs more than the step's
+#: Python part otherwise does).
+_STATUS_BY_VALUE = tuple(SolveStatus(k) for k in range(max(SolveStatus) + 1))
+
 
 class WarmStep(NamedTuple):
     """One warm step's result. The arrays are views of the stepper's buffers: valid until the
@@ -109,6 +113,14 @@ class WarmStepper:
 
     def step(self, q, w=None) -> WarmStep:
         """One warm step at actuation vector ``q`` (and load vector ``w`` from now on, if given)."""
+        k = self.run(q, w)
+        converged, stage, norm, chord, status = self._scalars[k]
+        return WarmStep(*self._views[k], bool(converged[0] > 0.5), int(stage[0]), float(norm[0]), int(chord[0]),
+                        _STATUS_BY_VALUE[int(status[0])])
+
+    def run(self, q, w=None) -> int:
+        """``step`` without building its result: the index of the output set written (read it with
+        ``outputs``). For callers that copy what they keep anyway (``codegen.backend``)."""
         self.q[:] = q
         if w is not None:
             self.w[:] = w
@@ -116,16 +128,19 @@ class WarmStepper:
         if self._eval(*self._calls[k][2]):
             raise RuntimeError(f"{self.function.symbol} returned a nonzero status")
         self._current = k
-        converged, stage, norm, chord, status = self._scalars[k]
-        return WarmStep(*self._views[k], bool(converged[0] > 0.5), int(stage[0]), float(norm[0]), int(chord[0]),
-                        SolveStatus(int(status[0])))
+        return k
+
+    def outputs(self, k: int) -> tuple:
+        """((z, tip_position, tip_rotation, jacobian) views, (converged, stage, residual_norm,
+        chord_steps, status) one-element buffers) of output set ``k``."""
+        return self._views[k], self._scalars[k]
 
     @property
     def latest(self) -> WarmStep:
         """The latest step's result (views, as ``step`` returns them)."""
         converged, stage, norm, chord, status = self._scalars[self._current]
         return WarmStep(*self._views[self._current], bool(converged[0] > 0.5), int(stage[0]), float(norm[0]),
-                        int(chord[0]), SolveStatus(int(status[0])))
+                        int(chord[0]), _STATUS_BY_VALUE[int(status[0])])
 
     def solution(self, actuation=None, loads=None) -> LazySolution:
         """The latest step as a ``Solution`` (a ``LazySolution``): z and the tip pose copied now,
