@@ -211,8 +211,6 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
         shape_model = model.model
     elif isinstance(model, ShapeModel):
         shape_model = model
-        library = compiled_library(shape_model) if settings is None else None
-        model = shape_model if library is None else library
     else:
         raise ValueError(f"model must be a ShapeModel or GeneratedModel, got {type(model).__name__}")
     if isinstance(threads, bool) or int(threads) != threads or threads < 1:
@@ -221,6 +219,9 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
     if not isinstance(chain, ChainSettings):
         raise ValueError(f"chain must be a ChainSettings or None, got {type(chain).__name__}")
     threads = int(threads)
+    if isinstance(model, ShapeModel) and settings is None:  # after the checks: this may build it
+        library = compiled_library(model)
+        model = model if library is None else library
     start = time.perf_counter()
     Q = actuation_array(actuations, shape_model)
     W = load_array(loads, shape_model, Q)

@@ -249,14 +249,15 @@ class _ModelLibrary:
         self.local.latest = z if status is SolveStatus.CONVERGED else None  # the stepper's buffer: what it starts from
         z = z.copy()
         converged = status is SolveStatus.CONVERGED
-        # judged here: ``stable`` from the step's branch test (its carried matrix), the margin from
-        # the exact shooting Jacobian when first read (it costs more than the step)
-        judged = (status is SolveStatus.CONVERGED or status is SolveStatus.UNSTABLE) and z.size
+        # a converged step is judged here: ``stable`` from the step's branch test (its carried
+        # matrix), the margin from the exact shooting Jacobian when first read (it costs more than
+        # the step); an UNSTABLE one is judged by the caller on the exact Jacobian (``_judge``)
+        judged = converged and z.size
         solution = self.make_solution(
             _GraphStates(self, z, q, w), tip_position=tip_position.copy(), tip_rotation=tip_rotation.copy(),
             converged=converged, status=status, residual_norm=float(norm[0]), iterations=int(chord[0]), unknowns=z,
             strategy=STRATEGIES[int(stage[0])] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
-            loads=loads, stable=converged if judged else None)
+            loads=loads, stable=True if judged else None)
         if judged:
             solution.defer_stability_margin(_ShootingMargin(self, z, q, w))
         return solution
@@ -346,7 +347,9 @@ class CompiledBackend:
         if library is None:
             return None
         if guess is not None and robot is None and library.warm:
-            solution = library.warm_solve(actuation, loads, guess)  # judged by the step
+            solution = library.warm_solve(actuation, loads, guess)  # a converged one judged by the step
+            if solution.status is SolveStatus.UNSTABLE:
+                self._judge(model, solution, robot)
         else:
             solution = library.solve(actuation, loads, guess, robot)
             if solution is not None:

@@ -153,3 +153,18 @@ def det_sign(J):
     if n == 0:
         return ca.MX(1)
     return det_sign_function(n)(ca.densify(J))
+
+
+def dense_inverse(name: str, n: int) -> ca.Function:
+    """``<name>_dense_inverse(J) -> J^-1`` of a small dense n x n J as explicit SX (QR), or the
+    folded ``dense_inverse_function`` above ``UNROLLED_MAX``: a singular J gives inf/NaN, which a
+    finite check catches (an MX linear solver would make the whole evaluation fail in CasADi's
+    virtual machine instead)."""
+    if n > UNROLLED_MAX:  # SX QR is O(n^3) instructions: 148 MB of C at n = 123; fold it instead
+        return dense_inverse_function(n)
+    key = ("small inverse", name, int(n))
+    with _LOCK:  # one Function per name: the warm step and the ramp share it (and its C)
+        if key not in _CACHE:
+            J = ca.SX.sym("J", n, n)
+            _CACHE[key] = ca.Function(name + "_dense_inverse", [J], [ca.solve(J, ca.SX.eye(n))], {"cse": True})
+        return _CACHE[key]

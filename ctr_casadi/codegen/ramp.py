@@ -29,8 +29,8 @@ import casadi as ca
 
 from ..models.base import ShapeModel
 from ..numerics.continuation import DISTANCE_FLOOR
-from ..numerics.convergence import symbolic_is_converged, symbolic_residual_norm
-from .det_sign import det_sign
+from ..numerics.convergence import symbolic_all_finite, symbolic_is_converged, symbolic_residual_norm
+from .det_sign import dense_inverse, det_sign
 from .settings import CodegenSettings
 
 _STATE = ("t", "dt", "done", "failed", "solves", "sign0")
@@ -64,11 +64,14 @@ def load_rate_function(model: ShapeModel, settings: CodegenSettings) -> ca.Funct
     return ca.Function(model.name + "_load_rate", [z, q, w, p, dw], [ca.jtimes(graph(z, q, w, p), w, dw)])
 
 
-def _tangent(rate: ca.Function, jacobian, z, q, w, p, dw):
-    """dz/dt = -J^-1 dr/dw . dw at a root z (``continuation``); zero where it is not finite (a
-    singular J: the predictor is then the last root, as in the Python loop)."""
-    tangent = -ca.solve(jacobian, rate(z, q, w, p, dw))
-    return ca.if_else(_inf_norm(tangent) < ca.inf, tangent, ca.DM.zeros(z.sparsity()))
+def _tangent(inverse: ca.Function, rate: ca.Function, jacobian, sign, z, q, w, p, dw):
+    """dz/dt = -J^-1 dr/dw . dw at a root z (``continuation``); zero where det J has sign 0 or
+    the tangent is not finite (the predictor is then the last root, as in the Python loop).
+    ``inverse`` never fails (``det_sign.dense_inverse``): an MX linear solve would make a
+    near-singular J abort the whole evaluation in CasADi's virtual machine."""
+    tangent = -inverse(jacobian) @ rate(z, q, w, p, dw)
+    usable = ca.logic_and(sign != 0, symbolic_all_finite(tangent))
+    return ca.if_else(usable, tangent, ca.DM.zeros(z.sparsity()))
 
 
 def _inf_norm(v):
@@ -76,7 +79,7 @@ def _inf_norm(v):
 
 
 def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Function, test,
-             rate: ca.Function) -> ca.Function:
+             rate: ca.Function, inverse: ca.Function) -> ca.Function:
     """One stage attempt S -> S (module docstring), skipped once done or failed."""
     n_z = model.n_unknowns
     at = _slices(n_z)
@@ -106,7 +109,7 @@ def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Functio
     t_new = ca.if_else(ok, t_next, t)
     dt_new = ca.if_else(ok, ca.if_else(t_new < 1, ca.fmin(1.5 * dt, 1 - t_new), dt), dt / 2)
     done = t_new >= 1
-    tangent_try = _tangent(rate, jacobian, z_try, q, w, p, w1 - w0)
+    tangent_try = _tangent(inverse, rate, jacobian, sign, z_try, q, w, p, w1 - w0)
     values = {"t": t_new, "dt": dt_new, "done": done,
               "failed": ca.logic_and(ca.logic_not(done), dt_new < settings.min_continuation_step),
               "solves": g["solves"] + 1, "sign0": g["sign0"], "z": ca.if_else(ok, z_try, z),
@@ -136,16 +139,15 @@ def ramp_function(model: ShapeModel, settings: CodegenSettings, corrector: ca.Fu
     def test(z, q, w, p):
         return _root_test_and_jacobian(jacobian_and_residual, settings.tolerance, z, q, w, p)
 
-    rate = load_rate_function(model, settings)
-    attempt = _attempt(model, settings, corrector, test, rate)
+    rate, inverse = load_rate_function(model, settings), dense_inverse(model.name, model.n_unknowns)
+    attempt = _attempt(model, settings, corrector, test, rate, inverse)
     folded = attempt.fold(settings.load_continuation_stages)
     graph, n_z = model.graph, model.n_unknowns
     z_start, q = ca.MX.sym("z_start", n_z), ca.MX.sym("q", graph.sparsity_in(1))
     w0, w1, p = ca.MX.sym("w0", graph.sparsity_in(2)), ca.MX.sym("w1", graph.sparsity_in(2)), ca.MX.sym(
         "p", graph.sparsity_in(3))
     _, sign0, jacobian0 = test(z_start, q, w0, p)
-    # a singular start (sign 0) has no tangent: predict the start itself, as the Python loop does
-    tangent0 = ca.if_else(sign0 != 0, _tangent(rate, jacobian0, z_start, q, w0, p, w1 - w0), ca.DM.zeros(n_z))
+    tangent0 = _tangent(inverse, rate, jacobian0, sign0, z_start, q, w0, p, w1 - w0)
     start = ca.vertcat(0, 1.0 / settings.continuation_steps, 0, 0, 0, sign0, z_start, tangent0)
     context = ca.repmat(ca.vertcat(q, w0, w1, p), 1, settings.load_continuation_stages)
     final = folded(start, context)

@@ -58,8 +58,8 @@ class CodegenSettings:
     """The ramp fails (status BRANCH_CHANGED) once its step is below this fraction of the load
     (``SolverSettings.min_continuation_step``)."""
     max_corrector_ratio: float = setting(0.5, positive())
-    """A ramp stage whose corrector lands farther from the tangent prediction than this times the
-    predictor step is rejected (``SolverSettings.max_corrector_ratio``)."""
+    """A ramp stage whose corrector lands farther from the tangent prediction than this times (the
+    predictor step + the floor) is rejected (``SolverSettings.max_corrector_ratio``)."""
     cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
     """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
     (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and

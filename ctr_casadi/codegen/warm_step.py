@@ -15,7 +15,7 @@ import casadi as ca
 from ..models.base import ShapeModel
 from .settings import CodegenSettings
 from ..numerics.status import SolveStatus, status_expression
-from .det_sign import UNROLLED_MAX, dense_inverse_function, det_sign
+from .det_sign import dense_inverse, det_sign
 from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature,
                     solve_functions)
 
@@ -68,13 +68,8 @@ def _stage_symbols(model: ShapeModel) -> list:
 
 
 def _dense_inverse(model: ShapeModel) -> ca.Function:
-    """The small dense inverse as explicit SX (QR): a singular J gives inf/NaN, which the finite
-    check catches (an MX linear solver would make the whole evaluation fail instead)."""
-    n_z = model.n_unknowns
-    if n_z > UNROLLED_MAX:  # SX QR is O(n^3) instructions: 148 MB of C at n = 123; fold it instead
-        return dense_inverse_function(n_z)
-    J = ca.SX.sym("J", n_z, n_z)
-    return ca.Function(model.name + "_dense_inverse", [J], [ca.solve(J, ca.SX.eye(n_z))], {"cse": True})
+    """The small dense inverse of the model's shooting Jacobian (``det_sign.dense_inverse``)."""
+    return dense_inverse(model.name, model.n_unknowns)
 
 
 def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Function, stage: int,

@@ -50,7 +50,8 @@ class SolverSettings:
     """Smallest continuation step (fraction of the path); a path that needs less has a fold."""
     max_corrector_ratio: float = setting(0.5, positive())
     """A continuation step whose corrector lands farther from the tangent prediction than this
-    times the predictor step is rejected and halved (``continuation``: it jumped branches)."""
+    times (the predictor step + a floor of 1e-6 (1 + max|z|)) is rejected and halved
+    (``continuation``: it jumped branches)."""
 
     def __post_init__(self):
         validate_fields(self)
