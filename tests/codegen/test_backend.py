@@ -16,7 +16,7 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.analysis.jacobians import tip_jacobians
-from ctr_casadi.codegen import backend, functions, solve_functions, warm_step_function
+from ctr_casadi.codegen import backend, functions, served_library, solve_functions, warm_step_function
 from ctr_casadi.codegen.build import build_library
 from ctr_casadi.models.solution import STATE_FIELDS, LazySolution
 from ctr_casadi.numerics.status import SolveStatus
@@ -152,7 +152,7 @@ def test_compiled_input_checks_are_those_of_encode(model, compiled):
     """The compiled warm solve judges the values with the generated validity: it accepts and
     rejects what ``encode`` does, with ``encode``'s message."""
     rng = np.random.default_rng(1)
-    inputs = backend._FastInputs(model)
+    inputs = served_library.FastInputs(model)
     loads = [None, LOADS, cc.Loads(point_forces=[(0.05, (0, 0.1, 0))]), cc.Loads(point_forces=[(0.2, (0, 0.1, 0))]),
              cc.Loads(tip_forces={3: (0, 0, 1)})]
     guess = model.solve(path(1)[0], LOADS).unknowns
