@@ -94,35 +94,30 @@ class ModelLibrary:
         return local.stepper, local.latest
 
     def warm_solve(self, actuation, loads, guess):
-        """One warm step from ``guess`` (module docstring) as a ``Solution``, judged: ``stable``
-        from the step's branch test (its carried matrix), ``stability_margin`` from the exact
-        shooting Jacobian when first read (it costs more than the step)."""
+        """One warm step from ``guess`` (module docstring) as a ``Solution``, judged if it
+        converged: ``stable`` from the step's branch test (its carried matrix),
+        ``stability_margin`` from the exact shooting Jacobian when first read (it costs more than
+        the step); an UNSTABLE one is judged by the caller on the exact Jacobian (``_judge``)."""
         start = time.perf_counter()
         q, w = self.inputs.encode(actuation, loads)
         stepper, latest = self.stepper()
         if not _same_vector(guess, latest):
             stepper.reset(self.model._check_guess(guess))
-        (z, tip_position, tip_rotation, _), (converged, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
+        (z, tip_position, tip_rotation, _), (_, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
         status = _STATUS_BY_VALUE[int(status[0])]
         if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None
             self.inputs.reject(actuation, loads)
         elapsed = time.perf_counter() - start
-        self.local.latest = z if status is SolveStatus.CONVERGED else None  # the stepper's buffer: what it starts from
-        z = z.copy()
         converged = status is SolveStatus.CONVERGED
-        # a converged step is judged here: ``stable`` from the step's branch test (its carried
-        # matrix), the margin from the exact shooting Jacobian when first read (it costs more than
-        # the step); an UNSTABLE one is judged by the caller on the exact Jacobian (``_judge``)
+        self.local.latest = z if converged else None  # the stepper's buffer: what it starts from
+        point = _WarmPoint(self, z.copy(), q, w)
         judged = converged and z.size
-        solution = self.make_solution(
-            _GraphStates(self, z, q, w), tip_position=tip_position.copy(), tip_rotation=tip_rotation.copy(),
-            converged=converged, status=status, residual_norm=float(norm[0]), iterations=int(chord[0]), unknowns=z,
-            strategy=STRATEGIES[int(stage[0])] if converged else "failed", solve_time_s=elapsed, actuation=actuation,
-            loads=loads, stable=True if judged else None)
-        if judged:
-            solution.defer_stability_margin(_ShootingMargin(self, z, q, w))
-        return solution
+        return self.make_solution(
+            point.states, margin=point.margin if judged else None, tip_position=tip_position.copy(),
+            tip_rotation=tip_rotation.copy(), converged=converged, status=status, residual_norm=float(norm[0]),
+            iterations=int(chord[0]), unknowns=point.z, strategy=STRATEGIES[int(stage[0])] if converged else "failed",
+            solve_time_s=elapsed, actuation=actuation, loads=loads, stable=True if judged else None)
 
     def solve(self, actuation, loads, guess, robot):
         """The compiled solve, or None (a specialized library cannot take another robot)."""
@@ -139,31 +134,17 @@ def _same_vector(guess, latest) -> bool:
             and guess.shape == latest.shape and guess.tobytes() == latest.tobytes())
 
 
-class _ShootingMargin:
-    """The stability margin at one warm step's (z, q, w): the smallest singular value of the
-    compiled exact shooting Jacobian, evaluated when first read."""
+class _WarmPoint:
+    """One warm step's (z, q, w): the state matrix (compiled graph) and the stability margin (the
+    compiled exact shooting Jacobian's smallest singular value), each evaluated when first read
+    (``LazySolution``); the arrays are copies no one changes."""
 
     __slots__ = ("library", "z", "q", "w")
 
     def __init__(self, library: ModelLibrary, z, q, w):
         self.library, self.z, self.q, self.w = library, z, q, w
 
-    def __call__(self) -> float:
-        generated = self.library.generated
-        workspace = generated.evaluate("shooting_jacobian", z=self.z, q=self.q, w=self.w, p=generated.design_vector)
-        return stability_margin(np.array(workspace.out("jacobian")))
-
-
-class _GraphStates:
-    """The state matrix at one warm step's (z, q, w), from the compiled graph when first read
-    (``LazySolution``): the arrays are copies no one changes."""
-
-    __slots__ = ("library", "z", "q", "w")
-
-    def __init__(self, library: ModelLibrary, z, q, w):
-        self.library, self.z, self.q, self.w = library, z, q, w
-
-    def __call__(self) -> np.ndarray:
+    def states(self) -> np.ndarray:
         library = self.library
         workspace = library.graph.local()
         values = {"z": self.z, "q": self.q, "w": self.w, "p": library.generated.design_vector}
@@ -171,3 +152,8 @@ class _GraphStates:
             workspace.inputs[index][:] = values[name]
         workspace.run()
         return np.array(workspace.out(library.states_index))
+
+    def margin(self) -> float:
+        generated = self.library.generated
+        workspace = generated.evaluate("shooting_jacobian", z=self.z, q=self.q, w=self.w, p=generated.design_vector)
+        return stability_margin(np.array(workspace.out("jacobian")))
