@@ -18,12 +18,36 @@ from .validation import real, vector
 DEFAULT_GRAVITY = (0.0, -9.81, 0.0)
 
 
+class TipForces(dict):
+    """The validated {tube index: (fx, fy, fz)} of a ``Loads``, read-only like the rest of it.
+
+    Why: a ``Loads`` is checked once, and its load vector is cached per object by the compiled
+    warm solve; a force changed in place would skip the checks and be silently ignored by the
+    cache. A dict subclass, so it compares, prints, iterates and serializes as a dict."""
+
+    def _read_only(self, *args, **kwargs):
+        raise TypeError("Loads.tip_forces is read-only: make a new Loads, e.g. "
+                        "dataclasses.replace(loads, tip_forces={...})")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = __ior__ = _read_only
+
+    def __reduce__(self):
+        return TipForces, (dict(self),)
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+
 @dataclass(frozen=True)
 class Loads:
     """External loads. Every field is optional; ``Loads()`` is the unloaded robot."""
 
     tip_forces: Mapping[int, tuple[float, float, float]] | None = None
-    """Point force [N] at the tip of tube ``index`` (0 = innermost), {index: (fx, fy, fz)}."""
+    """Point force [N] at the tip of tube ``index`` (0 = innermost), {index: (fx, fy, fz)};
+    read-only once constructed (``TipForces``)."""
     tip_moment: tuple[float, float, float] | None = None
     """Point moment [N m] at the robot tip (the innermost tube's tip)."""
     point_forces: Sequence[tuple[float, tuple[float, float, float]]] = ()
@@ -41,7 +65,7 @@ class Loads:
             if isinstance(key, bool) or not isinstance(key, (int, np.integer)):
                 raise ValueError(f"tip_forces keys must be tube indices (int), got {key!r}")
             tips[int(key)] = vector(f"tip_forces[{key}]", force, 3)
-        object.__setattr__(self, "tip_forces", tips)
+        object.__setattr__(self, "tip_forces", TipForces(tips))
         if self.tip_moment is not None:
             object.__setattr__(self, "tip_moment", vector("tip_moment", self.tip_moment, 3))
         points = []

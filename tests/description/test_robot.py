@@ -1,6 +1,11 @@
 """Robot description and load validation: every invalid input is a ValueError naming the field.
 (The presets are tested in test_presets.py, the load vector's layout in layout/test_vectors.py.)"""
 
+import copy
+import dataclasses
+import json
+import pickle
+
 import pytest
 
 import ctr_casadi as cc
@@ -144,3 +149,19 @@ def test_the_paper_robots_raise_no_warning():
         warnings.simplefilter("error")
         cc.presets.table2()
         cc.presets.table5()
+
+
+def test_tip_forces_are_read_only_and_still_a_dict():
+    # A Loads is validated once and its load vector cached per object by the compiled warm
+    # solve: a force changed in place would skip both. It still compares, pickles and copies.
+    loads = cc.Loads(tip_forces={0: (0, -0.05, 0)})
+    for mutate in (lambda f: f.__setitem__(0, (0, -0.2, 0)), lambda f: f.update({1: (0, 0, 1)}),
+                   lambda f: f.pop(0), lambda f: f.clear(), lambda f: f.__delitem__(0),
+                   lambda f: f.setdefault(2, (1, 1, 1))):
+        with pytest.raises(TypeError, match="read-only"):
+            mutate(loads.tip_forces)
+    assert loads.tip_forces == {0: (0.0, -0.05, 0.0)} and isinstance(loads.tip_forces, dict)
+    assert pickle.loads(pickle.dumps(loads)) == loads and copy.deepcopy(loads) == loads
+    assert json.loads(json.dumps(loads.tip_forces)) == {"0": [0.0, -0.05, 0.0]}
+    moved = dataclasses.replace(loads, tip_forces={1: (0, 0, 1)})
+    assert moved.tip_forces == {1: (0.0, 0.0, 1.0)} and loads.tip_forces == {0: (0.0, -0.05, 0.0)}
