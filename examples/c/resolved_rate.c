@@ -126,11 +126,13 @@ int main(int argc, char **argv) {
   /* Initial shape: the library's own cold solve. With the all-zero guess under a large load the
      generated solve skips direct Newton and ramps the loads in from the unloaded robot (the same
      cold-start policy as the Python solve, ShapeModel.load_number_function); its status is checked. */
-  SOLVE(&solve_ws, q, w, z, z, tip, rot, &res_norm, &converged, &solve_status);
+  /* z_try, not z, as the output: a generated function's outputs must not alias its inputs. */
+  SOLVE(&solve_ws, q, w, z, z_try, tip, rot, &res_norm, &converged, &solve_status);
   if (solve_status != CTR_ROBOT_STATUS_CONVERGED) {
     fprintf(stderr, "initial (cold) solve failed: status %d (residual %g)\n", (int)solve_status, res_norm);
     return 2;
   }
+  for (int k = 0; k < NZ; ++k) z[k] = z_try[k];
   int status = 1;
   for (int step = 0; step <= MAX_STEPS; ++step) {
     double e[3], err = 0.0;
