@@ -44,12 +44,7 @@ def _slices(n_z: int) -> dict:
 
 
 def root_test(jacobian_and_residual: ca.Function, tolerance: float, z, q, w, p):
-    """(converged flag, det sign) at z: one evaluation of (dr/dz, r)."""
-    ok, sign, _ = _root_test_and_jacobian(jacobian_and_residual, tolerance, z, q, w, p)
-    return ok, sign
-
-
-def _root_test_and_jacobian(jacobian_and_residual: ca.Function, tolerance: float, z, q, w, p):
+    """(converged flag, det sign, dr/dz) at z: one evaluation of (dr/dz, r)."""
     jacobian, residual = jacobian_and_residual(z, q, w, p)
     ok = symbolic_is_converged(symbolic_residual_norm(residual, z), tolerance)
     return ok, det_sign(jacobian), jacobian
@@ -137,7 +132,7 @@ def ramp_function(model: ShapeModel, settings: CodegenSettings, corrector: ca.Fu
         return cache[key]
 
     def test(z, q, w, p):
-        return _root_test_and_jacobian(jacobian_and_residual, settings.tolerance, z, q, w, p)
+        return root_test(jacobian_and_residual, settings.tolerance, z, q, w, p)
 
     rate, inverse = load_rate_function(model, settings), dense_inverse(model.name, model.n_unknowns)
     attempt = _attempt(model, settings, corrector, test, rate, inverse)

@@ -120,9 +120,9 @@ class ModelLibrary:
             solve_time_s=elapsed, actuation=actuation, loads=loads, stable=True if judged else None)
 
     def solve(self, actuation, loads, guess, robot):
-        """The compiled solve, or None (a specialized library cannot take another robot)."""
-        if guess is not None and robot is None and self.warm:
-            return self.warm_solve(actuation, loads, guess)
+        """The full generated solve (cold, or from a guess where the library has no warm step, or
+        for another ``robot``), or None (a specialized library cannot take another robot); the
+        backend sends warm calls to ``warm_solve``."""
         if robot is not None and self.generated.specialized:
             return None
         return self.generated.solve(actuation, loads, guess=guess, robot=robot)

@@ -142,7 +142,7 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     jacobian_and_residual = solve.get_function("jac_g_x")
     w_free = _unloaded(model, w)
     z_free = solve(z0, q, w_free, p)
-    free_ok, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
+    free_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
     corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
     ramp = ramp_function(model, settings, corrector, jacobian_and_residual)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
