@@ -131,13 +131,16 @@ def using(backend: str):
 def codegen_settings(model: ShapeModel) -> CodegenSettings:
     """The library settings that solve like ``model.settings``: its tolerance, iteration cap,
     cold-start rule and load-ramp step control (initial steps, corrector iterations, smallest
-    step, the budget of stage solves), the ramp only if the model continues."""
+    step, the budget of stage solves, the coarse twin and its polish), the ramp only if the model
+    continues."""
     solver = model.settings
     return CodegenSettings(tolerance=solver.tolerance, max_iter=solver.max_iter,
                            cold_start_load_number=solver.cold_start_load_number,
                            continuation_steps=solver.continuation_steps, corrector_max_iter=solver.corrector_max_iter,
                            min_continuation_step=solver.min_continuation_step,
                            max_corrector_ratio=solver.max_corrector_ratio,
+                           coarse_continuation=solver.coarse_continuation,
+                           max_polish_distance=solver.max_polish_distance,
                            load_continuation_stages=solver.max_continuation_solves if solver.continuation else 0)
 
 

@@ -60,6 +60,12 @@ class CodegenSettings:
     max_corrector_ratio: float = setting(0.5, positive())
     """A ramp stage whose corrector lands farther from the tangent prediction than this times (the
     predictor step + the floor) is rejected (``SolverSettings.max_corrector_ratio``)."""
+    coarse_continuation: bool = setting(True, flag())
+    """Run the ramp on the model's coarse twin and polish on the model, falling back to the ramp
+    on the model itself (``SolverSettings.coarse_continuation``)."""
+    max_polish_distance: float = setting(0.1, positive())
+    """How far the polish may move the coarse twin's root, relative to 1 + its max-abs
+    (``SolverSettings.max_polish_distance``)."""
     cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
     """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
     (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and

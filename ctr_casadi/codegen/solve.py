@@ -12,7 +12,8 @@ against ``model.reference_det_sign``, and from them the ``status`` (``numerics.s
 
 If that first solve fails or finds a loaded root on the unstable branch, a short-circuiting
 fallback solves the unloaded robot from the guess and follows the load with the adaptive ramp of
-``codegen.ramp`` (the Python continuation's rules), then polishes at the full load. If the guess
+``codegen.ramp`` (the Python continuation's rules), then polishes at the full load; on the
+model's coarse twin first where it has one (``_load_ramp``). If the guess
 is all zeros and the load number exceeds ``cold_start_load_number`` (the Python solve's cold-start
 policy), the first solve is skipped (not computed) and the fallback runs directly; the ``load_continuation`` output says it was used, and a ramp that fell short is
 BRANCH_CHANGED.
@@ -134,10 +135,10 @@ def _judged(model: ShapeModel, settings: CodegenSettings, z, q, w, p, ramp_faile
     return [*rest, norm, status == int(SolveStatus.CONVERGED), status]
 
 
-def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
-    """The fallback: fast_newton on the unloaded robot from z0, the adaptive load ramp
-    (``codegen.ramp``) from its root if it converged (short-circuit), fast_newton at the full
-    load; ``_judged`` outputs, BRANCH_CHANGED where the unloaded solve or the ramp failed."""
+def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
+    """fast_newton on the unloaded robot from z0, then the adaptive load ramp (``codegen.ramp``)
+    from its root if it converged (short-circuit). Returns (z at the end of the ramp, reached: the
+    unloaded solve converged and the ramp got to the full load)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
     w_free = _unloaded(model, w)
@@ -151,8 +152,37 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
     switch = short_circuit(names, inputs, [z_end, reached], [inputs[0], ca.MX(0)], "start")
     z_end, reached = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0))
-    z_final = solve(z_end, q, w, p)
-    return _judged(model, settings, z_final, q, w, p, ramp_failed=ca.logic_not(ca.logic_and(free_ok, reached)))
+    return z_end, ca.logic_and(free_ok, reached)
+
+
+def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+    """``_ramped`` on the model itself, then fast_newton at the full load: ``_judged`` outputs,
+    BRANCH_CHANGED where the unloaded solve or the ramp failed."""
+    z_end, reached = _ramped(model, settings, z0, q, w, p)
+    return _judged(model, settings, rootfinder(model, settings)(z_end, q, w, p), q, w, p,
+                   ramp_failed=ca.logic_not(reached))
+
+
+def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+    """The fallback: ``_ramp_on_model``, or, with a coarse twin (``ShapeModel.continuation_model``,
+    ``settings.coarse_continuation``), ``_ramped`` on the twin and its root polished on the model
+    by fast_newton of at most ``corrector_max_iter`` iterations. The ramp on the model itself
+    then runs only if the polish does not count: not CONVERGED (the det sign included), or
+    farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root
+    (``NewtonSolver._coarse_continuation``, short-circuit)."""
+    twin = model.continuation_model if settings.coarse_continuation else None
+    if twin is None:
+        return _ramp_on_model(model, settings, z0, q, w, p)
+    z_coarse, coarse_reached = _ramped(twin, settings, z0, q, w, p)  # the same q, w, p layouts
+    polish = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
+    polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached))
+    moved = ca.norm_inf(polished[0] - z_coarse)
+    counts = ca.logic_and(polished[-1] == int(SolveStatus.CONVERGED),
+                          moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_coarse)))
+    inputs = solve_inputs(model.graph)
+    names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
+    switch = short_circuit(names, inputs, _ramp_on_model(model, settings, *inputs), polished, "twin")
+    return list(switch(counts, z0, q, w, p, *polished))
 
 
 def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -213,7 +243,7 @@ def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p
 #: configure the warm step or the compiler).
 SOLVE_FIELDS = ("tolerance", "max_iter", "specialize", "load_continuation_stages", "cold_start_load_number",
                 "chord_iterations", "derivative_directions", "continuation_steps", "corrector_max_iter",
-                "min_continuation_step", "max_corrector_ratio")
+                "min_continuation_step", "max_corrector_ratio", "coarse_continuation", "max_polish_distance")
 
 
 def solve_settings(settings: CodegenSettings) -> CodegenSettings:

@@ -221,10 +221,20 @@ class ShapeModel:
         return self.stability(solution, robot)[0]
 
     @property
+    def continuation_model(self) -> "ShapeModel | None":
+        """The coarse twin on which load continuation runs before the root is polished on this
+        model (``SolverSettings.coarse_continuation``): the same physics, robot, point-force slots
+        and z, q, w, p layouts on a coarser grid. None (here): the load is followed on the model
+        itself."""
+        return None
+
+    @property
     def solver(self) -> NewtonSolver:
         with SOLVER_BUILD_LOCK:  # threads sharing a model share one solver (and its rootfinder lock)
             if self._solver is None:
-                self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function)
+                twin = self.continuation_model if self.settings.coarse_continuation else None
+                self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function,
+                                            continuation_solver=None if twin is None else twin.solver)
         return self._solver
 
     def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):

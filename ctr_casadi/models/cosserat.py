@@ -20,12 +20,22 @@ robot tip.
 
 from __future__ import annotations
 
+import dataclasses
+import threading
+
 import casadi as ca
 
 from ..layout.segments import arc_layout
 from .base import ShapeModel, check_nodes_per_segment
 from .physics import (SegmentParameters, bending_curvature, distal_moment_error, distal_torsion_target, initial_state,
                       skew, torsion_rate)
+
+
+#: RK4 steps per segment of a Cosserat model's coarse twin (``continuation_model``). Over the 50
+#: Table 4 configurations under the Table 3 load its roots are within 1.4 % of Cosserat-12's, and
+#: the polish takes at most 4 Newton iterations; with 1 step per segment 4 of the 50 polishes failed.
+CONTINUATION_STEPS_PER_SEGMENT = 2
+_TWIN_LOCK = threading.Lock()
 
 
 class CosseratModel(ShapeModel):
@@ -38,6 +48,20 @@ class CosseratModel(ShapeModel):
         self.steps_per_segment = check_nodes_per_segment("steps_per_segment", steps_per_segment)
         super().__init__(robot, point_force_slots=point_force_slots, settings=settings,
                          samples_per_piece=samples_per_piece)
+
+    @property
+    def continuation_model(self) -> "CosseratModel | None":
+        """The same model with ``CONTINUATION_STEPS_PER_SEGMENT`` RK4 steps per segment (built
+        once), if this one has more than twice as many (below that the twin saves too little)."""
+        if self.steps_per_segment <= 2 * CONTINUATION_STEPS_PER_SEGMENT:
+            return None
+        with _TWIN_LOCK:
+            if "_continuation_model" not in self.__dict__:
+                self.__dict__["_continuation_model"] = CosseratContinuationModel(
+                    self.robot, steps_per_segment=CONTINUATION_STEPS_PER_SEGMENT,
+                    point_force_slots=self.point_force_slots,
+                    settings=dataclasses.replace(self.settings, coarse_continuation=False))
+        return self.__dict__["_continuation_model"]
 
     # --- physics -------------------------------------------------------------------------
     @property
@@ -112,3 +136,9 @@ class CosseratModel(ShapeModel):
         residual = ca.vertcat(moment_error[0:2] / ei[0], y[self.state_layout.torsion] - tau_target)
         return self._graph_function(z, q, w, p, residual, states)
 
+
+class CosseratContinuationModel(CosseratModel):
+    """A Cosserat model's coarse twin (``CosseratModel.continuation_model``): its own name, so
+    that its Functions and generated C never share a name with the model's."""
+
+    name = "cosserat_continuation"

@@ -7,6 +7,7 @@ residual at the returned unknowns and applies the one rule of ``convergence.py``
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from dataclasses import dataclass
 
@@ -20,8 +21,8 @@ from .stability import det_sign
 
 
 #: Held while a model builds its one ``NewtonSolver`` (``ShapeModel.solver``), so that threads
-#: sharing a model never build two.
-SOLVER_BUILD_LOCK = threading.Lock()
+#: sharing a model never build two (re-entrant: a model's solver builds its coarse twin's).
+SOLVER_BUILD_LOCK = threading.RLock()
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,18 @@ class SolverSettings:
     """A continuation step whose corrector lands farther from the tangent prediction than this
     times (the predictor step + a floor of 1e-6 (1 + max|z|)) is rejected and halved
     (``continuation``: it jumped branches)."""
+    coarse_continuation: bool = setting(True, flag())
+    """Follow the load first on the model's coarse twin (``ShapeModel.continuation_model``: the
+    same physics on a coarser grid, e.g. Cosserat with 2 RK4 steps per segment, whose Jacobian is
+    several times cheaper) and polish its root on the model itself; only if the polish fails
+    (``max_polish_distance``) is the load followed on the model. No effect on a model without a
+    coarse twin."""
+    max_polish_distance: float = setting(0.1, positive())
+    """The polish of the coarse twin's root counts only if it converges within
+    ``corrector_max_iter`` iterations, on the reference branch (det sign), and no farther than this
+    times (1 + max|z_coarse|) from it (the two grids' roots differ by 0.2 % of that in the median,
+    1.4 % at most, over 50 Table 4 configurations of Cosserat-12: a polish that moves farther
+    has left the branch the coarse continuation followed)."""
 
     def __post_init__(self):
         validate_fields(self)
@@ -79,10 +92,13 @@ class NewtonSolver:
     """Newton rootfinder (exact Jacobian, line search) on ``residual(z, q, w, p) = 0``."""
 
     def __init__(self, residual_function: ca.Function, settings: SolverSettings | None = None,
-                 jacobian_function: ca.Function | None = None):
+                 jacobian_function: ca.Function | None = None, continuation_solver: "NewtonSolver | None" = None):
         """``jacobian_function(z, q, w, p)`` = d residual / d z, for the continuation's branch test;
-        pass the model's (``ShapeModel.shooting_jacobian_function``) so it is built once."""
+        pass the model's (``ShapeModel.shooting_jacobian_function``) so it is built once.
+        ``continuation_solver``: the solver of the model's coarse twin (same z, q, w, p), on which
+        the load is followed first (``SolverSettings.coarse_continuation``)."""
         self.settings = settings or SolverSettings()
+        self.continuation_solver = continuation_solver
         self.residual_function = residual_function
         self._jacobian_function = jacobian_function
         self._rate_function = None
@@ -191,23 +207,13 @@ class NewtonSolver:
             candidates.append(z)
             if not self.settings.continuation:
                 return self._failed(candidates, q, w, p, iterations)
-        steps = []
-        if loaded:
-            z_free, ok_free, norm_free, its = self._newton(cold, q, start_w, p)
+        if loaded and self.continuation_solver is not None:
+            coarse, its = self._coarse_continuation(cold, q, w, p, easy_q, start_w, reference_sign)
             iterations += its
-        else:
-            # The unloaded problem is the problem itself, and direct Newton just failed on it.
-            z_free, ok_free, norm_free = cold, False, float("inf")
-        if not ok_free and easy_q is not None and not np.array_equal(easy_q, q):
-            steps.append("rotation")
-            z_easy, ok_easy, _, its = self._newton(cold, easy_q, start_w, p)
-            iterations += its
-            if ok_easy:
-                z_free, ok_free, its = self._continue(z_easy, (easy_q, start_w), (q, start_w), p)
-                iterations += its
-                if ok_free:
-                    z_free, ok_free, norm_free, its = self._newton(z_free, q, start_w, p)
-                    iterations += its
+            if coarse is not None:
+                return dataclasses.replace(coarse, iterations=iterations)
+        z_free, ok_free, norm_free, its, steps = self._unloaded_root(cold, q, w, p, easy_q, start_w, loaded)
+        iterations += its
         if ok_free and not loaded:
             return SolveResult(z_free, True, norm_free, iterations, "+".join(steps) + "-continuation")
         if ok_free:
@@ -223,6 +229,51 @@ class NewtonSolver:
         else:
             continued_from = len(candidates)
         return self._failed(candidates, q, w, p, iterations, continued_from=continued_from)
+
+    def _unloaded_root(self, cold, q, w, p, easy_q, start_w, loaded: bool):
+        """The start of the load continuation: the robot without forces (``start_w``) solved from
+        ``cold``, if that fails with the tube rotations ramped in from ``easy_q`` first. Where
+        nothing is loaded the unloaded problem is the problem itself, which direct Newton just
+        failed: only the rotation ramp is tried. Returns (z, converged, residual norm,
+        iterations, continuation steps taken)."""
+        steps, iterations = [], 0
+        if loaded:
+            z_free, ok_free, norm_free, iterations = self._newton(cold, q, start_w, p)
+        else:
+            z_free, ok_free, norm_free = cold, False, float("inf")
+        if not ok_free and easy_q is not None and not np.array_equal(easy_q, q):
+            steps.append("rotation")
+            z_easy, ok_easy, _, its = self._newton(cold, easy_q, start_w, p)
+            iterations += its
+            if ok_easy:
+                z_free, ok_free, its = self._continue(z_easy, (easy_q, start_w), (q, start_w), p)
+                iterations += its
+                if ok_free:
+                    z_free, ok_free, norm_free, its = self._newton(z_free, q, start_w, p)
+                    iterations += its
+        return z_free, ok_free, norm_free, iterations, steps
+
+    def _coarse_continuation(self, cold, q, w, p, easy_q, start_w, reference_sign):
+        """The load followed on the coarse twin (``continuation_solver``: its unloaded root, its
+        continuation) and its root polished on this residual. Returns (the converged
+        ``SolveResult``, or None if the twin's continuation fell short or the polish does not
+        count (``SolverSettings.max_polish_distance``); iterations spent)."""
+        twin = self.continuation_solver
+        z_free, ok_free, _, iterations, steps = twin._unloaded_root(cold, q, w, p, easy_q, start_w, True)
+        if not ok_free:
+            return None, iterations
+        z_coarse, completed, its = twin._continue(z_free, (q, start_w), (q, w), p)
+        iterations += its
+        if not completed:
+            return None, iterations
+        z, ok, norm, its = self._newton(z_coarse, q, w, p)
+        iterations += its
+        moved = np.max(np.abs(z - z_coarse), initial=0.0)
+        if not (ok and its <= self.settings.corrector_max_iter
+                and moved <= self.settings.max_polish_distance * (1.0 + np.max(np.abs(z_coarse), initial=0.0))
+                and (reference_sign is None or self._det_sign(z, q, w, p) == reference_sign)):
+            return None, iterations
+        return SolveResult(z, True, norm, iterations, "+".join(steps + ["load"]) + "-continuation"), iterations
 
     def _failed(self, candidates, q, w, p, iterations, continued_from: int | None = None) -> SolveResult:
         """The tried unknowns with the smallest finite residual of the real problem;

@@ -380,6 +380,35 @@ def test_fallback_is_the_python_continuation(model, stages):
     assert fallbacks >= 2
 
 
+@pytest.mark.parametrize("actuation", ACTUATIONS[-1:] + [cc.Actuation(
+    alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
+    beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344))])
+def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2, actuation):
+    # The generated fallback ramps the load on the coarse twin (Cosserat-2) and polishes on the
+    # model; it must land on the root of the ramp on the model itself, with its status, and so
+    # must its own fallback (every polish refused: max_polish_distance tiny). The VM evaluates
+    # the same solve Functions as the C.
+    model = cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0)
+    assert model.continuation_model is not None
+    loads = cc.presets.table3_loads()
+    q, w, p = model.encode(actuation, loads)
+    z0 = model.default_guess(q, w, p)
+    results = {}
+    for label, settings in (("twin", CodegenSettings()), ("own", CodegenSettings(coarse_continuation=False)),
+                            ("refused", CodegenSettings(max_polish_distance=1e-12))):
+        solve = solve_functions(model, settings)["solve"]
+        results[label] = dict(zip(solve.name_out(), solve.call([q, w, p, z0])))
+    for label in ("twin", "refused"):
+        assert float(results[label]["load_continuation"]) == 1.0
+        assert int(results[label]["status"]) == int(results["own"]["status"]) == int(cc.SolveStatus.CONVERGED)
+        own = np.asarray(results["own"]["z"]).ravel()  # the same root, to its convergence tolerance
+        np.testing.assert_allclose(np.asarray(results[label]["z"]).ravel(), own, rtol=0,
+                                   atol=1e-10 * max(1.0, np.abs(own).max()))
+    with cc.codegen.backend.using("vm"):
+        python = model.solve(actuation, loads)
+    np.testing.assert_allclose(np.asarray(results["twin"]["tip_position"]).ravel(), python.tip_position, atol=1e-10)
+
+
 def test_cold_start_under_a_large_load_follows_the_load(build_dir):
     """A cold generated solve under the Table 3 forces (load number ~ 40): direct fast_newton from
     the zero guess converges here to another branch (no branch test possible there), so the

@@ -246,3 +246,19 @@ def test_unused_point_force_slots_change_nothing(table2, demo_actuation, table3_
     for mine, theirs in zip(*checked):
         assert np.all(np.isfinite(mine))
         np.testing.assert_allclose(mine, theirs, rtol=0, atol=ROUND_OFF * max(1.0, np.abs(theirs).max()))
+
+
+def test_the_coarse_twin_is_the_same_model_on_a_coarser_grid(table2):
+    """The load continuation's coarse twin (``continuation_model``) must take the model's own z, q,
+    w and p: the generated solve calls both with the same vectors."""
+    from ctr_casadi.models.cosserat import CONTINUATION_STEPS_PER_SEGMENT
+    model = cc.CosseratModel(table2, steps_per_segment=12, point_force_slots=1)
+    twin = model.continuation_model
+    assert twin is model.continuation_model  # built once
+    assert twin.steps_per_segment == CONTINUATION_STEPS_PER_SEGMENT and twin.name != model.name
+    assert (twin.n_unknowns, twin.load_size, twin.design_size, twin.point_force_slots) == (
+        model.n_unknowns, model.load_size, model.design_size, model.point_force_slots)
+    assert twin.robot is model.robot
+    assert twin.continuation_model is None and not twin.settings.coarse_continuation
+    # too few steps to gain from a twin
+    assert cc.CosseratModel(table2, steps_per_segment=2 * CONTINUATION_STEPS_PER_SEGMENT).continuation_model is None

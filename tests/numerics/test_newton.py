@@ -7,6 +7,7 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.cli import main
+from ctr_casadi.codegen.backend import using
 
 
 @pytest.fixture(scope="module")
@@ -38,11 +39,20 @@ def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
     """A point force at the robot tip and the same force as a tip force are one problem: the
     continuation must ramp the force, not slide its location in from s = 0."""
     actuation = demo_actuation
+    point_loads = cc.Loads(point_forces=[(0.145, (0.6, 0.0, 0.0))])
     tip = model.solve(actuation, cc.Loads(tip_forces={0: (0.6, 0.0, 0.0)}))
-    point = model.solve(actuation, cc.Loads(point_forces=[(0.145, (0.6, 0.0, 0.0))]))
+    point = model.solve(actuation, point_loads)
     assert tip.converged and point.converged
     np.testing.assert_allclose(point.tip_position, tip.tip_position, atol=1e-12)
-    assert point.iterations == tip.iterations
+    # where the continuation starts: the force zeroed, its location kept (the Python start and the
+    # generated ramp's, which zeroes the same mask). The iteration counts of the two solves are no
+    # test of this: a rejected first stage diverges to NaN in one and runs to the iteration cap
+    # in the other, on rounding, with the same stages accepted.
+    q, w, p = model.encode(actuation, point_loads)
+    forces = model.load_layout.force_mask().astype(bool)
+    start = np.asarray(model.unloaded_load_vector(point_loads), dtype=float).ravel()
+    np.testing.assert_array_equal(start, np.where(forces, 0.0, np.asarray(w, dtype=float).ravel()))
+    assert 0.145 in start[~forces]
 
 
 def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys, demo_actuation):
@@ -94,3 +104,32 @@ def test_load_continuation_through_a_fast_stretch_of_the_path(table5):
     assert unloaded.converged and loaded.converged
     assert loaded.strategy == "load-continuation"
     assert model.stability(loaded)[1] == model.stability(unloaded)[1]
+
+
+COLD_HEAVY = [cc.Actuation(alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
+                           beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344)),
+              cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
+                           beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
+
+
+@pytest.mark.parametrize("actuation", COLD_HEAVY)
+def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table3_loads, actuation):
+    """A cold solve under the Table 3 forces follows the load on the coarse twin and polishes on
+    the model: the same root as following the load on the model itself; a polish that does not
+    count (here: every polish, ``max_polish_distance`` tiny) falls back to the model's own path."""
+    def model_with(**settings):
+        return cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0,
+                                settings=cc.SolverSettings(**settings))
+    with using("vm"):
+        twin = model_with().solve(actuation, table3_loads)
+        own = model_with(coarse_continuation=False).solve(actuation, table3_loads)
+        strict = model_with(max_polish_distance=1e-12)
+        fine_paths = []
+        follow_on_model = strict.solver._continue
+        strict.solver._continue = lambda *args: fine_paths.append(args) or follow_on_model(*args)
+        fallback = strict.solve(actuation, table3_loads)
+    assert twin.converged and own.converged and fallback.converged
+    assert twin.strategy == own.strategy == "load-continuation"
+    np.testing.assert_allclose(twin.tip_position, own.tip_position, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(fallback.tip_position, own.tip_position, rtol=0, atol=1e-10)
+    assert len(fine_paths) == 1  # the model's own load continuation ran once, after the twin's
