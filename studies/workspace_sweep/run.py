@@ -32,16 +32,22 @@ from studies.design_optimization.problem import DesignProblem, optimize_from
 from studies.design_optimization.settings import DesignSettings
 
 NAME = "workspace_sweep"
+#: RK4 steps per segment of the Cosserat model the workspace model's tips are compared with.
+REFERENCE_STEPS = 40
 
 
 def _arguments(parser) -> None:
     parser.add_argument("--samples", type=int, default=None, help="workspace configurations (default 1e6, quick 2000)")
     parser.add_argument("--threads", type=int, default=2, help="threads of the batch")
-    parser.add_argument("--pieces", type=int, default=3, help="PCS pieces per section of the workspace model")
+    parser.add_argument("--pieces", type=int, default=1, help="PCS pieces per section of the workspace model")
+    parser.add_argument("--order", type=int, default=4, choices=(1, 2, 4), help="PCS order of the workspace model")
     parser.add_argument("--tip-load", type=float, default=0.0,
                         help="force [N] along -y on the innermost tube's tip (default 0: unloaded)")
     parser.add_argument("--check", type=int, default=None,
                         help="rows re-solved one by one (cold, generated) to check the batch (default 200, quick 20)")
+    parser.add_argument("--reference-check", type=int, default=None,
+                        help=f"of the checked rows, this many also solved by Cosserat with {REFERENCE_STEPS} RK4 steps "
+                             "per segment, for the model's tip error (default 100, quick 0)")
     parser.add_argument("--starts", type=int, default=None, help="starts of the design sweep (default 4, quick 2)")
     dask = parser.add_mutually_exclusive_group()
     dask.add_argument("--dask-local", type=int, metavar="WORKERS", default=None, help="also run the sweep on a Dask LocalCluster")
@@ -50,23 +56,24 @@ def _arguments(parser) -> None:
 
 
 # --- workspace ------------------------------------------------------------------------------
-def workspace_model(pieces: int) -> PCSModel:
-    """PCS order 2 on the Table 2 robot; no point-force slots (the sweep applies none)."""
-    return PCSModel(cc.presets.table2(), pieces_per_section=pieces, point_force_slots=0)
+def workspace_model(pieces: int, order: int = 4) -> PCSModel:
+    """PCS on the Table 2 robot; no point-force slots (the sweep applies none). The default, order 4
+    with 1 piece per section, is both cheaper and more accurate than order 2 with 3 (README)."""
+    return PCSModel(cc.presets.table2(), pieces_per_section=pieces, order=order, point_force_slots=0)
 
 
 def workspace_loads(tip_load: float) -> cc.Loads:
     return cc.Loads(tip_forces={0: (0.0, -tip_load, 0.0)}) if tip_load else cc.Loads()
 
 
-def solve_workspace(Q: np.ndarray, pieces: int, threads: int, use_codegen: bool, tip_load: float):
+def solve_workspace(Q: np.ndarray, pieces: int, threads: int, use_codegen: bool, tip_load: float, order: int = 4):
     """Tips of every row of Q (N, 6) through the vector batch; returns (the generated library or
     the model, BatchResult, info)."""
     from ctr_casadi import codegen
     from ctr_casadi.apps.batch import solve_batch
 
-    model = workspace_model(pieces)
-    info = {"pieces_per_section": pieces, "threads": threads}
+    model = workspace_model(pieces, order)
+    info = {"order": order, "pieces_per_section": pieces, "threads": threads}
     if use_codegen:
         start = time.perf_counter()
         solver = codegen.generate(model, with_jacobians=False, with_batch_chain=True)
@@ -79,19 +86,36 @@ def solve_workspace(Q: np.ndarray, pieces: int, threads: int, use_codegen: bool,
     return solver, result, info
 
 
-def check_one_by_one(solver, Q: np.ndarray, result, rows: int, seed: int, tip_load: float) -> dict:
+def check_one_by_one(solver, Q: np.ndarray, result, rows: int, seed: int, tip_load: float,
+                     reference_rows: int = 0) -> dict:
     """``rows`` random rows solved again one by one, cold (the generated solve from the zero
-    guess, as ``GeneratedModel.solve``): converged counts and the largest tip difference."""
+    guess, as ``GeneratedModel.solve``): converged counts and the largest tip difference; the
+    first ``reference_rows`` of them also by Cosserat (``REFERENCE_STEPS``, CasADi's VM: no
+    build), for the workspace model's own tip error."""
     from ctr_casadi.apps.batch import solve_batch
+    from ctr_casadi.codegen.backend import using
 
     picked = np.sort(np.random.default_rng(seed).choice(len(Q), size=min(rows, len(Q)), replace=False))
-    single = solve_batch(solver, Q[picked], workspace_loads(tip_load), guesses=np.zeros(solver.model.n_unknowns))
+    loads = workspace_loads(tip_load)
+    single = solve_batch(solver, Q[picked], loads, guesses=np.zeros(solver.model.n_unknowns))
     both = single.converged & result.converged[picked]
     gap = np.linalg.norm(single.tip_position[both] - result.tip_position[picked][both], axis=1)
-    return {"check_rows": len(picked), "check_converged_one_by_one": int(single.converged.sum()),
-            "check_converged_batch": int(result.converged[picked].sum()),
-            "check_max_tip_difference_m": float(gap.max()) if gap.size else float("nan"),
-            "check_tips_over_1e-9_m": int((gap > 1e-9).sum())}
+    row = {"check_rows": len(picked), "check_converged_one_by_one": int(single.converged.sum()),
+           "check_converged_batch": int(result.converged[picked].sum()),
+           "check_max_tip_difference_m": float(gap.max()) if gap.size else float("nan"),
+           "check_tips_over_1e-9_m": int((gap > 1e-9).sum())}
+    if reference_rows:
+        reference = cc.CosseratModel(cc.presets.table2(), steps_per_segment=REFERENCE_STEPS, point_force_slots=0)
+        errors = []
+        with using("vm"):
+            for k in picked[:reference_rows]:
+                exact = reference.solve(cc.Actuation.from_q(Q[k]), loads)
+                if exact.converged and result.converged[k]:
+                    errors.append(np.linalg.norm(exact.tip_position - result.tip_position[k]))
+        row["reference_rows"] = len(errors)
+        row["tip_error_vs_cosserat_mean_um"] = 1e6 * float(np.mean(errors)) if errors else float("nan")
+        row["tip_error_vs_cosserat_max_um"] = 1e6 * float(np.max(errors)) if errors else float("nan")
+    return row
 
 
 def workspace_summary(result, info: dict, sampling_time: float, tip_load: float) -> dict:
@@ -106,7 +130,7 @@ def workspace_summary(result, info: dict, sampling_time: float, tip_load: float)
     row = {
         "configurations": count, "converged": int(result.converged.sum()),
         "converged_percent": 100.0 * result.converged.mean(), "solver": info["solver"], "tip_load_N": tip_load,
-        "pieces_per_section": info["pieces_per_section"], "threads": info["threads"],
+        "order": info["order"], "pieces_per_section": info["pieces_per_section"], "threads": info["threads"],
         "sampling_time_s": sampling_time, "ordering_time_s": ordering, "solve_time_s": result.solve_time_s,
         "configurations_per_s": count / total, "solve_configurations_per_s": count / result.solve_time_s,
         "stages_0/1/2/cold/unchained": "/".join(str(int(n)) for n in stages),
@@ -217,10 +241,11 @@ def main(argv=None) -> dict:
     start = time.perf_counter()
     Q = random_table2_actuations(samples, args.seed)
     sampling_time = time.perf_counter() - start
-    solver, result, info = solve_workspace(Q, args.pieces, args.threads, not args.no_codegen, args.tip_load)
+    solver, result, info = solve_workspace(Q, args.pieces, args.threads, not args.no_codegen, args.tip_load, args.order)
     check = args.check if args.check is not None else (20 if args.quick else 200)
+    reference = args.reference_check if args.reference_check is not None else (0 if args.quick else 100)
     if result.method != "map" and check:
-        info["check"] = check_one_by_one(solver, Q, result, check, args.seed, args.tip_load)
+        info["check"] = check_one_by_one(solver, Q, result, check, args.seed, args.tip_load, reference)
     good = result.tip_position[result.converged]
     np.save(args.output / "workspace_tips.npy", good)
     robot = cc.presets.table2()
