@@ -16,7 +16,7 @@ from ..models.base import ShapeModel
 from .settings import CodegenSettings
 from ..numerics.status import SolveStatus, status_expression
 from .det_sign import dense_inverse, det_sign
-from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature,
+from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, signature,
                     solve_functions)
 
 WARM_STEP_OUTPUTS = ("z", "tip_position", "tip_rotation", "jacobian", "residual_norm", "chord_steps", "stage",
@@ -77,7 +77,9 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
     """Level functions (z, q, w, p, z0, H, J, dz, r) -> outputs, innermost first. Level k
     evaluates r(z_k) and returns z_k if converged; else (k > 0, ``warm_broyden``) it updates
     H ~ J^-1 by the "good" Broyden rank-one (Sherman-Morrison) update with the previous step
-    (dz, r) and steps on, z_{k+1} = z_k - H r(z_k); the last level calls ``tail`` instead."""
+    (dz, r) and steps on, z_{k+1} = z_k - H r(z_k); the last level calls ``tail`` instead. What
+    only a returning level needs (the carried matrix inv(H), its det sign, the status) is
+    computed in its short-circuit branch, not at every level."""
     chord_steps = settings.warm_chord_iterations
     following = tail
     for level in reversed(range(chord_steps + 1)):
@@ -89,20 +91,26 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
         if updated:
             Hy = H @ (residual - r_prev)
             H = H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy)
+        label = f"{model.name}_warm_s{stage}_l{level}"
+        returned = [z, outputs["tip_position"], outputs["tip_rotation"], norm, ok, H, J]
+        kept = [ca.MX.sym(f"kept_{k}", v.sparsity()) for k, v in enumerate(returned)]
+        z_k, tip_k, rotation_k, norm_k, ok_k, H_k, J_k = kept
         # The matrix to carry on: J itself unless a secant update changed H.
-        carried = invert(H) if updated else J
+        carried = invert(H_k) if updated else J_k
         # the branch test on the carried matrix (J0, a fresh J or its secant update): a sign
         # opposite to the reference's flags the root; a singular one (e.g. J0 = 0 with z0 already
         # a root) says nothing and is not flagged
-        status = status_expression(0, norm < ca.inf, ok, det_sign(carried) != -model.reference_det_sign)
-        done = [z, outputs["tip_position"], outputs["tip_rotation"], carried, norm, ca.MX(level), ca.MX(stage),
+        status = status_expression(0, norm_k < ca.inf, ok_k, det_sign(carried) != -model.reference_det_sign)
+        done = [z_k, tip_k, rotation_k, carried, norm_k, ca.MX(level), ca.MX(stage),
                 status == int(SolveStatus.CONVERGED), status]
         more = _stage_symbols(model)
-        label = f"{model.name}_warm_s{stage}_l{level}"
-        switch = short_circuit((label, label + "_on", label + "_keep"), more, following(*more), done, "out")
+        keep = ca.Function(label + "_keep", [*more, *kept], done)
+        on = ca.Function(label + "_on", [*more, *kept], following(*more))
+        switch = ca.Function.conditional(label, [on], keep)
         step = -H @ residual
         z_next = z + step if level < chord_steps else z
-        following = ca.Function(label + "_eval", inputs, switch(ok, z_next, q, w, p, z0, H, J, step, residual, *done))
+        following = ca.Function(label + "_eval", inputs,
+                                switch(ok, z_next, q, w, p, z0, H, J, step, residual, *returned))
     return following
 
 
