@@ -48,7 +48,9 @@ class CodegenSettings:
     """If the first fast_newton solve fails (or lands on the unstable branch under load), solve the
     unloaded robot and follow the load with the adaptive ramp (``codegen.ramp``: step halving on a
     failed stage, the Python continuation's acceptance rules) of at most this many stage solves
-    (0: no fallback). Only failed solves pay for it; the C size does not grow with it (a loop)."""
+    (0: no fallback). Only failed solves pay for it; the C size does not grow with it (a loop).
+    The budget is per ramp: where the coarse twin's ramp and polish do not count
+    (``coarse_continuation``), the ramp on the model itself has its own."""
     continuation_steps: int = setting(4, count(1))
     """First ramp step = 1 / this (``SolverSettings.continuation_steps``)."""
     corrector_max_iter: int = setting(6, count(1))

@@ -12,6 +12,7 @@ Jacobians and the optimization studies all evaluate this same Function.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import casadi as ca
@@ -232,9 +233,14 @@ class ShapeModel:
     def solver(self) -> NewtonSolver:
         with SOLVER_BUILD_LOCK:  # threads sharing a model share one solver (and its rootfinder lock)
             if self._solver is None:
-                twin = self.continuation_model if self.settings.coarse_continuation else None
-                self._solver = NewtonSolver(self.residual_function, self.settings, self.shooting_jacobian_function,
-                                            continuation_solver=None if twin is None else twin.solver)
+                settings = self.settings
+                twin = self.continuation_model if settings.continuation and settings.coarse_continuation else None
+                # the twin's solver under this model's settings as they are now (not the twin's own)
+                twin_solver = None if twin is None else NewtonSolver(
+                    twin.residual_function, dataclasses.replace(settings, coarse_continuation=False),
+                    twin.shooting_jacobian_function)
+                self._solver = NewtonSolver(self.residual_function, settings, self.shooting_jacobian_function,
+                                            continuation_solver=twin_solver)
         return self._solver
 
     def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):

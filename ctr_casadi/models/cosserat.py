@@ -57,10 +57,7 @@ class CosseratModel(ShapeModel):
             return None
         with _TWIN_LOCK:
             if "_continuation_model" not in self.__dict__:
-                self.__dict__["_continuation_model"] = CosseratContinuationModel(
-                    self.robot, steps_per_segment=CONTINUATION_STEPS_PER_SEGMENT,
-                    point_force_slots=self.point_force_slots,
-                    settings=dataclasses.replace(self.settings, coarse_continuation=False))
+                self.__dict__["_continuation_model"] = CosseratContinuationModel(self)
         return self.__dict__["_continuation_model"]
 
     # --- physics -------------------------------------------------------------------------
@@ -138,7 +135,16 @@ class CosseratModel(ShapeModel):
 
 
 class CosseratContinuationModel(CosseratModel):
-    """A Cosserat model's coarse twin (``CosseratModel.continuation_model``): its own name, so
-    that its Functions and generated C never share a name with the model's."""
+    """A Cosserat model's coarse twin (``CosseratModel.continuation_model``): the model's robot,
+    point-force slots and ``skip_empty_segments`` at ``CONTINUATION_STEPS_PER_SEGMENT``, under its
+    own name, so that its Functions and generated C never share a name with the model's. (The
+    solves use the model's settings: ``ShapeModel.solver``, ``codegen.solve``.) A subclass that
+    changes the physics must override ``continuation_model``."""
 
     name = "cosserat_continuation"
+
+    def __init__(self, model: CosseratModel):
+        self.skip_empty_segments = model.skip_empty_segments  # read while the graph is built
+        super().__init__(model.robot, steps_per_segment=CONTINUATION_STEPS_PER_SEGMENT,
+                         point_force_slots=model.point_force_slots,
+                         settings=dataclasses.replace(model.settings, coarse_continuation=False))

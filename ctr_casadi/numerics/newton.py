@@ -105,14 +105,21 @@ class NewtonSolver:
         # One rootfinder call at a time: CasADi's rootfinder is not safe to call from several
         # threads at once (it crashed), and its stats() are those of the latest call.
         self._lock = threading.Lock()
-        self.rootfinder = ca.rootfinder(
-            "newton_" + residual_function.name(),
+        self.rootfinder = self._rootfinder("newton_", self.settings.max_iter)
+        # The continuation's corrector and the coarse twin's polish: a call that needs more than
+        # ``corrector_max_iter`` Newton steps is refused anyway, so it stops there (the generated
+        # ramp's fast_newton takes the same number of steps).
+        self.corrector = self._rootfinder("corrector_", self.settings.corrector_max_iter)
+
+    def _rootfinder(self, prefix: str, max_iter: int) -> ca.Function:
+        return ca.rootfinder(
+            prefix + self.residual_function.name(),
             "newton",
-            residual_function,
+            self.residual_function,
             {
                 "abstol": self.settings.tolerance,
                 "abstolStep": 0.0,
-                "max_iter": self.settings.max_iter,
+                "max_iter": max_iter,
                 "line_search": self.settings.line_search,
                 "error_on_fail": False,
                 # Diverging trial steps are expected during continuation; the solver judges
@@ -124,11 +131,13 @@ class NewtonSolver:
     def _residual_norm(self, z, q, w, p) -> float:
         return residual_norm(self.residual_function(z, q, w, p), z)
 
-    def _newton(self, z0, q, w, p):
-        """(z, converged, residual norm, iterations) of one rootfinder call from z0."""
+    def _newton(self, z0, q, w, p, corrector: bool = False):
+        """(z, converged, residual norm, iterations) of one rootfinder call from z0 (the
+        ``corrector``: at most ``corrector_max_iter`` steps)."""
+        rootfinder = self.corrector if corrector else self.rootfinder
         with self._lock:  # the call and its own stats, never another thread's
-            z = np.asarray(self.rootfinder(z0, q, w, p)).ravel()
-            iterations = int(self.rootfinder.stats()["iter_count"])
+            z = np.asarray(rootfinder(z0, q, w, p)).ravel()
+            iterations = int(rootfinder.stats()["iter_count"])
         norm = self._residual_norm(z, q, w, p)
         return z, is_converged(norm, self.settings.tolerance), norm, iterations
 
@@ -170,7 +179,7 @@ class NewtonSolver:
         """``continuation.follow`` from ``start`` = (q0, w0) to ``end`` with this solver."""
         dq, dw = (np.asarray(b, dtype=float) - np.asarray(a, dtype=float) for a, b in zip(start, end))
         result = follow(
-            lambda z0, q, w: self._newton(z0, q, w, p),
+            lambda z0, q, w: self._newton(z0, q, w, p, corrector=True),
             lambda z0, q, w: self.path_point(z0, q, w, p, dq, dw),
             z, start, end, self.settings.continuation_rules,
         )
@@ -266,11 +275,10 @@ class NewtonSolver:
         iterations += its
         if not completed:
             return None, iterations
-        z, ok, norm, its = self._newton(z_coarse, q, w, p)
+        z, ok, norm, its = self._newton(z_coarse, q, w, p, corrector=True)
         iterations += its
         moved = np.max(np.abs(z - z_coarse), initial=0.0)
-        if not (ok and its <= self.settings.corrector_max_iter
-                and moved <= self.settings.max_polish_distance * (1.0 + np.max(np.abs(z_coarse), initial=0.0))
+        if not (ok and moved <= self.settings.max_polish_distance * (1.0 + np.max(np.abs(z_coarse), initial=0.0))
                 and (reference_sign is None or self._det_sign(z, q, w, p) == reference_sign)):
             return None, iterations
         return SolveResult(z, True, norm, iterations, "+".join(steps + ["load"]) + "-continuation"), iterations

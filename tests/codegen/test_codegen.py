@@ -398,10 +398,15 @@ def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2,
                             ("refused", CodegenSettings(max_polish_distance=1e-12))):
         solve = solve_functions(model, settings)["solve"]
         results[label] = dict(zip(solve.name_out(), solve.call([q, w, p, z0])))
+    own = np.asarray(results["own"]["z"]).ravel()
+    # the refused twin falls back to exactly the model's own ramp (the same operations, bit for
+    # bit); the accepted one came another way (another rounding of the same root)
+    np.testing.assert_array_equal(np.asarray(results["refused"]["z"]).ravel(), own)
+    assert not np.array_equal(np.asarray(results["twin"]["z"]).ravel(), own)
     for label in ("twin", "refused"):
         assert float(results[label]["load_continuation"]) == 1.0
         assert int(results[label]["status"]) == int(results["own"]["status"]) == int(cc.SolveStatus.CONVERGED)
-        own = np.asarray(results["own"]["z"]).ravel()  # the same root, to its convergence tolerance
+        # the same root, to its convergence tolerance
         np.testing.assert_allclose(np.asarray(results[label]["z"]).ravel(), own, rtol=0,
                                    atol=1e-10 * max(1.0, np.abs(own).max()))
     with cc.codegen.backend.using("vm"):

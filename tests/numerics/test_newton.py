@@ -44,15 +44,22 @@ def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
     point = model.solve(actuation, point_loads)
     assert tip.converged and point.converged
     np.testing.assert_allclose(point.tip_position, tip.tip_position, atol=1e-12)
-    # where the continuation starts: the force zeroed, its location kept (the Python start and the
-    # generated ramp's, which zeroes the same mask). The iteration counts of the two solves are no
-    # test of this: a rejected first stage diverges to NaN in one and runs to the iteration cap
-    # in the other, on rounding, with the same stages accepted.
+    # where the continuation starts: the force zeroed, its location kept. (The iteration counts of
+    # the two solves are no test of this: a rejected first stage diverges to NaN in one and stops
+    # at the iteration cap in the other, on rounding, with the same stages accepted.)
     q, w, p = model.encode(actuation, point_loads)
+    starts = []
+    twin_solver = model.solver.continuation_solver
+    follow = twin_solver._continue
+    twin_solver._continue = lambda z, start, end, p_: starts.append(start) or follow(z, start, end, p_)
+    try:
+        assert model.solve(actuation, point_loads).converged
+    finally:
+        twin_solver._continue = follow
     forces = model.load_layout.force_mask().astype(bool)
-    start = np.asarray(model.unloaded_load_vector(point_loads), dtype=float).ravel()
-    np.testing.assert_array_equal(start, np.where(forces, 0.0, np.asarray(w, dtype=float).ravel()))
-    assert 0.145 in start[~forces]
+    (start_q, start_w), = starts
+    np.testing.assert_array_equal(start_w, np.where(forces, 0.0, np.asarray(w, dtype=float).ravel()))
+    assert 0.145 in start_w[~forces]
 
 
 def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys, demo_actuation):
@@ -120,16 +127,35 @@ def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table
     def model_with(**settings):
         return cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0,
                                 settings=cc.SolverSettings(**settings))
+    def solved_counting_paths(model):
+        """The cold solve, and how often the load was followed on the twin / on the model."""
+        paths = {"twin": 0, "model": 0}
+        for label, solver in (("twin", model.solver.continuation_solver), ("model", model.solver)):
+            def counted(*args, follow=solver._continue, label=label):
+                paths[label] += 1
+                return follow(*args)
+            solver._continue = counted
+        return model.solve(actuation, table3_loads), paths
+
     with using("vm"):
-        twin = model_with().solve(actuation, table3_loads)
+        twin, twin_paths = solved_counting_paths(model_with())
         own = model_with(coarse_continuation=False).solve(actuation, table3_loads)
-        strict = model_with(max_polish_distance=1e-12)
-        fine_paths = []
-        follow_on_model = strict.solver._continue
-        strict.solver._continue = lambda *args: fine_paths.append(args) or follow_on_model(*args)
-        fallback = strict.solve(actuation, table3_loads)
+        fallback, fallback_paths = solved_counting_paths(model_with(max_polish_distance=1e-12))
     assert twin.converged and own.converged and fallback.converged
     assert twin.strategy == own.strategy == "load-continuation"
     np.testing.assert_allclose(twin.tip_position, own.tip_position, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fallback.tip_position, own.tip_position, rtol=0, atol=1e-10)
-    assert len(fine_paths) == 1  # the model's own load continuation ran once, after the twin's
+    assert twin_paths == {"twin": 1, "model": 0}  # the twin's polish counted
+    assert fallback_paths == {"twin": 1, "model": 1}  # refused: the model's own path ran after it
+
+
+def test_the_coarse_twin_solves_under_the_models_current_settings(table2, table3_loads):
+    # ``model.settings = ...; model._solver = None`` (the CLI's idiom) must reach the twin's solver too
+    model = cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0)
+    model.settings = cc.SolverSettings(tolerance=1e-7, corrector_max_iter=4)
+    model._solver = None
+    twin_solver = model.solver.continuation_solver
+    assert twin_solver.settings.tolerance == 1e-7 and twin_solver.settings.corrector_max_iter == 4
+    assert not twin_solver.settings.coarse_continuation
+    no_continuation = cc.CosseratModel(table2, steps_per_segment=8, settings=cc.SolverSettings(continuation=False))
+    assert no_continuation.solver.continuation_solver is None

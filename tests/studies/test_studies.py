@@ -53,7 +53,7 @@ def test_design_optimization(tmp_path):
 def test_workspace_and_dask_sweep(tmp_path):
     from studies.workspace_sweep import run
 
-    out, summary = _run(run, tmp_path, "--dask-local", "2")
+    out, summary = _run(run, tmp_path, "--dask-local", "2", "--reference-check", "3")
     for name in ("workspace.csv", "workspace.md", "workspace.png", "workspace.rrd", "workspace_tips.npy",
                  "design_sweep.csv", "summary.json"):
         assert (out / name).exists(), name
@@ -62,6 +62,9 @@ def test_workspace_and_dask_sweep(tmp_path):
     assert tips.shape == (workspace["converged"], 3)
     assert workspace["converged"] >= 0.95 * workspace["configurations"]
     assert np.all(np.isfinite(tips)) and np.all(tips[:, 2] > 0)
+    # the workspace model (PCS order 4, 1 piece per section) against Cosserat at 3 checked rows
+    assert workspace["reference_rows"] == 3
+    assert 0 < workspace["tip_error_vs_cosserat_max_um"] < 1000
     # the Dask sweep (LocalCluster, 2 workers) gives the same results as the local one
     assert summary["dask_equals_local"] is True
     rows = read_csv(out / "design_sweep.csv")
