@@ -113,11 +113,11 @@ class ModelLibrary:
         self.local.latest = z if converged else None  # the stepper's buffer: what it starts from
         point = _WarmPoint(self, z.copy(), q, w)
         judged = converged and z.size
-        return self.make_solution(
-            point.states, margin=point.margin if judged else None, tip_position=tip_position.copy(),
-            tip_rotation=tip_rotation.copy(), converged=converged, status=status, residual_norm=float(norm[0]),
-            iterations=int(chord[0]), unknowns=point.z, strategy=STRATEGIES[int(stage[0])] if converged else "failed",
-            solve_time_s=elapsed, actuation=actuation, loads=loads, stable=True if judged else None)
+        return self.make_solution(point.states, point.margin if judged else None, {
+            "tip_position": tip_position.copy(), "tip_rotation": tip_rotation.copy(), "converged": converged,
+            "status": status, "residual_norm": float(norm[0]), "iterations": int(chord[0]), "unknowns": point.z,
+            "strategy": STRATEGIES[int(stage[0])] if converged else "failed", "solve_time_s": elapsed,
+            "actuation": actuation, "loads": loads, "stable": True if judged else None})
 
     def solve(self, actuation, loads, guess, robot):
         """The full generated solve (cold, or from a guess where the library has no warm step, or

@@ -285,9 +285,9 @@ class PCSModel(ShapeModel):
     def solve(self, actuation, loads=None, guess=None, robot=None, solver: str | None = None):
         """Solve the shape; ``solver`` ("newton" or "lyapunov") overrides the model's default."""
         solver = self.default_solver if solver is None else solver
+        if solver == "newton":  # first: the hot path of a warm compiled solve
+            return ShapeModel.solve(self, actuation, loads, guess, robot)
         self._check_solver_name(solver, self.formulation)
-        if solver == "newton":
-            return super().solve(actuation, loads, guess=guess, robot=robot)
         q, w, p = self.encode(actuation, loads, robot)
         z0 = self.default_guess(q, w, p) if guess is None else self._check_guess(guess)
         start = time.perf_counter()

@@ -171,24 +171,24 @@ class LazySolution(Solution):
 
     @classmethod
     def maker(cls, unpack: Callable[[np.ndarray], dict], **fields) -> Callable[..., "LazySolution"]:
-        """``make(states, margin=None, **values)``: a ``deferred(states, unpack, **fields, **values)``
-        (and ``defer_stability_margin(margin)`` if given) for hot loops (a warm step per call),
-        without the dataclass ``__init__``: one copy of a prototype's
-        fields (made here by ``deferred``, so every field and default is the class's own), the
-        ``values`` over them, and fresh ``default_factory`` fields (``extras``) per solution."""
+        """``make(states, margin, values)``: a ``deferred(states, unpack, **fields, **values)``
+        (and ``defer_stability_margin(margin)`` unless margin is None) for hot loops (a warm step
+        per call), without the dataclass ``__init__`` and without keyword packing: a copy of a
+        prototype's fields (made here by ``deferred``, so every field and default is the class's
+        own), the ``values`` dict over them, and fresh ``default_factory`` fields (``extras``)."""
         base = {k: v for k, v in cls.deferred(None, unpack, **fields).__dict__.items() if k != "_lazy"}
         factories = [(f.name, f.default_factory) for f in dataclass_fields(cls) if f.default_factory is not MISSING]
 
-        def make(states, margin=None, **values) -> "LazySolution":
+        def make(states, margin, values: dict) -> "LazySolution":
             solution = cls.__new__(cls)
-            state = solution.__dict__
-            state.update(base)
+            state = base.copy()
             for name, factory in factories:
                 state[name] = factory()
             state.update(values)
             state["_states"] = states
             if margin is not None:  # as ``defer_stability_margin(margin)``
                 state["_margin"], state["_margin_value"] = margin, PENDING
+            solution.__dict__ = state
             return solution
 
         return make
