@@ -77,6 +77,17 @@ def test_workspace_and_dask_sweep(tmp_path):
         assert a["iterations"] == b["iterations"]
 
 
+def test_cold_generated_cosserat_with_and_without_the_twin(tmp_path):
+    from studies.table4_timing import cold_c
+
+    out, summary = _run(cold_c, tmp_path)
+    assert (out / "cold_c.csv").exists() and (out / "cold_c.json").exists()
+    (row,) = summary["rows"]
+    assert row["configurations"] == 3
+    assert row["twin_converged"] == row["own_converged"] == row["statuses_agree"] == 3
+    assert row["max_tip_difference_m"] < 1e-9 and row["twin_median_ms"] > 0
+
+
 def test_table4_timing(tmp_path):
     from studies.table4_timing import run
 
