@@ -42,6 +42,17 @@ SAME_ROOT = 1e-9
 TIGHT_SOLVER = cc.SolverSettings(tolerance=1e-12)
 
 
+#: Two Table 4 study configurations under which the Table 3 forces are hard cold starts: direct
+#: fast_newton from the zero guess reaches another branch at the first (PCS o2, 5 pieces), and a
+#: 1-stage load ramp jumps to another equilibrium at the second; both need the load followed.
+COLD_HEAVY_ACTUATIONS = (
+    cc.Actuation(alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
+                 beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344)),
+    cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
+                 beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914)),
+)
+
+
 def is_root(solution) -> bool:
     """A solution whose residual met the tolerance, stable or not (status CONVERGED or
     UNSTABLE). Accuracy comparisons between models are made at a root whatever its stability;

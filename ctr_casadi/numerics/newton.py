@@ -7,7 +7,6 @@ residual at the returned unknowns and applies the one rule of ``convergence.py``
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 from dataclasses import dataclass
 
@@ -21,8 +20,8 @@ from .stability import det_sign
 
 
 #: Held while a model builds its one ``NewtonSolver`` (``ShapeModel.solver``), so that threads
-#: sharing a model never build two (re-entrant: a model's solver builds its coarse twin's).
-SOLVER_BUILD_LOCK = threading.RLock()
+#: sharing a model never build two.
+SOLVER_BUILD_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -217,10 +216,11 @@ class NewtonSolver:
             if not self.settings.continuation:
                 return self._failed(candidates, q, w, p, iterations)
         if loaded and self.continuation_solver is not None:
-            coarse, its = self._coarse_continuation(cold, q, w, p, easy_q, start_w, reference_sign)
+            polished, its = self._coarse_continuation(cold, q, w, p, easy_q, start_w, reference_sign)
             iterations += its
-            if coarse is not None:
-                return dataclasses.replace(coarse, iterations=iterations)
+            if polished is not None:
+                z, norm, strategy = polished
+                return SolveResult(z, True, norm, iterations, strategy)
         z_free, ok_free, norm_free, its, steps = self._unloaded_root(cold, q, w, p, easy_q, start_w, loaded)
         iterations += its
         if ok_free and not loaded:
@@ -264,9 +264,9 @@ class NewtonSolver:
 
     def _coarse_continuation(self, cold, q, w, p, easy_q, start_w, reference_sign):
         """The load followed on the coarse twin (``continuation_solver``: its unloaded root, its
-        continuation) and its root polished on this residual. Returns (the converged
-        ``SolveResult``, or None if the twin's continuation fell short or the polish does not
-        count (``SolverSettings.max_polish_distance``); iterations spent)."""
+        continuation) and its root polished on this residual. Returns ((z, residual norm,
+        strategy) of the converged polish, or None if the twin's continuation fell short or the
+        polish does not count (``SolverSettings.max_polish_distance``); iterations spent)."""
         twin = self.continuation_solver
         z_free, ok_free, _, iterations, steps = twin._unloaded_root(cold, q, w, p, easy_q, start_w, True)
         if not ok_free:
@@ -281,7 +281,7 @@ class NewtonSolver:
         if not (ok and moved <= self.settings.max_polish_distance * (1.0 + np.max(np.abs(z_coarse), initial=0.0))
                 and (reference_sign is None or self._det_sign(z, q, w, p) == reference_sign)):
             return None, iterations
-        return SolveResult(z, True, norm, iterations, "+".join(steps + ["load"]) + "-continuation"), iterations
+        return (z, norm, "+".join(steps + ["load"]) + "-continuation"), iterations
 
     def _failed(self, candidates, q, w, p, iterations, continued_from: int | None = None) -> SolveResult:
         """The tried unknowns with the smallest finite residual of the real problem;

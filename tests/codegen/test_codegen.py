@@ -15,6 +15,8 @@ from ctr_casadi.numerics.continuation import ContinuationRules, follow
 from ctr_casadi.numerics.convergence import is_converged, residual_norm
 from ctr_casadi.numerics.status import status_from_values
 
+from ..conftest import COLD_HEAVY_ACTUATIONS
+
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
 
@@ -315,8 +317,7 @@ def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
     # equilibrium than the Python continuation (tip ~56 mm away, det sign of the shooting Jacobian
     # flipped). The branch check must not call that converged; with 8 stages the ramp follows the
     # branch and agrees with Python.
-    actuation = cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
-                             beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))
+    actuation = COLD_HEAVY_ACTUATIONS[1]
     loads = cc.presets.table3_loads()
     python = model.solve(actuation, loads)
     assert python.converged
@@ -348,8 +349,7 @@ def test_fallback_is_the_python_continuation(model, stages):
     rules = ContinuationRules(settings.continuation_steps, settings.corrector_max_iter, stages,
                               settings.min_continuation_step, settings.max_corrector_ratio)
     loads = cc.presets.table3_loads()
-    actuations = ACTUATIONS + [cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
-                                            beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
+    actuations = ACTUATIONS + [COLD_HEAVY_ACTUATIONS[1]]
     fallbacks = 0
 
     def correct(z, q, w):
@@ -380,9 +380,7 @@ def test_fallback_is_the_python_continuation(model, stages):
     assert fallbacks >= 2
 
 
-@pytest.mark.parametrize("actuation", ACTUATIONS[-1:] + [cc.Actuation(
-    alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
-    beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344))])
+@pytest.mark.parametrize("actuation", ACTUATIONS[-1:] + [COLD_HEAVY_ACTUATIONS[0]])
 def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2, actuation):
     # The generated fallback ramps the load on the coarse twin (Cosserat-2) and polishes on the
     # model; it must land on the root of the ramp on the model itself, with its status, and so
@@ -419,8 +417,7 @@ def test_cold_start_under_a_large_load_follows_the_load(build_dir):
     the zero guess converges here to another branch (no branch test possible there), so the
     generated solve follows the load like the Python solve and lands on the Python root."""
     model = cc.PCSModel(cc.presets.table2(), pieces_per_section=5, order=2, point_force_slots=0)
-    actuation = cc.Actuation(alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
-                             beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344))
+    actuation = COLD_HEAVY_ACTUATIONS[0]
     loads = cc.presets.table3_loads()
     assert model.load_number(actuation, loads) > CodegenSettings().cold_start_load_number
     python = model.solve(actuation, loads)

@@ -9,6 +9,8 @@ import ctr_casadi as cc
 from ctr_casadi.cli import main
 from ctr_casadi.codegen.backend import using
 
+from ..conftest import COLD_HEAVY_ACTUATIONS
+
 
 @pytest.fixture(scope="module")
 def model(table2):
@@ -47,7 +49,7 @@ def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
     # where the continuation starts: the force zeroed, its location kept. (The iteration counts of
     # the two solves are no test of this: a rejected first stage diverges to NaN in one and stops
     # at the iteration cap in the other, on rounding, with the same stages accepted.)
-    q, w, p = model.encode(actuation, point_loads)
+    w = model.encode(actuation, point_loads)[1]
     starts = []
     twin_solver = model.solver.continuation_solver
     follow = twin_solver._continue
@@ -57,7 +59,7 @@ def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
     finally:
         twin_solver._continue = follow
     forces = model.load_layout.force_mask().astype(bool)
-    (start_q, start_w), = starts
+    ((_, start_w),) = starts
     np.testing.assert_array_equal(start_w, np.where(forces, 0.0, np.asarray(w, dtype=float).ravel()))
     assert 0.145 in start_w[~forces]
 
@@ -113,13 +115,7 @@ def test_load_continuation_through_a_fast_stretch_of_the_path(table5):
     assert model.stability(loaded)[1] == model.stability(unloaded)[1]
 
 
-COLD_HEAVY = [cc.Actuation(alpha=(-2.678264201672166, -0.14974738654044417, -0.44899888416167677),
-                           beta=(0.13505206498983507, 0.09030774232833469, 0.08934478294781344)),
-              cc.Actuation(alpha=(-0.6487270256316182, -1.8713330559425263, 2.7514389445205287),
-                           beta=(0.12262430074431285, 0.09066593384427286, 0.08796575038823914))]
-
-
-@pytest.mark.parametrize("actuation", COLD_HEAVY)
+@pytest.mark.parametrize("actuation", COLD_HEAVY_ACTUATIONS)
 def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table3_loads, actuation):
     """A cold solve under the Table 3 forces follows the load on the coarse twin and polishes on
     the model: the same root as following the load on the model itself; a polish that does not
