@@ -4,8 +4,9 @@ The first layer: it knows nothing of CasADi graphs, models or solvers.
 """
 
 from . import presets
+from .calibration import Calibration
 from .loads import DEFAULT_GRAVITY, Loads
 from .robot import LENGTH_TOLERANCE, TUBE_PARAMETERS, Actuation, Robot, Tube, invalid_actuations, validate_actuations
 
-__all__ = ["Actuation", "DEFAULT_GRAVITY", "LENGTH_TOLERANCE", "Loads", "Robot", "TUBE_PARAMETERS", "Tube", "presets",
+__all__ = ["Actuation", "Calibration", "DEFAULT_GRAVITY", "LENGTH_TOLERANCE", "Loads", "Robot", "TUBE_PARAMETERS", "Tube", "presets",
            "invalid_actuations", "validate_actuations"]

@@ -14,6 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .calibration import Calibration
 from .validation import real, vector
 
 #: Two arc lengths closer than this [m] count as equal in the ordering rules of the actuation
@@ -69,10 +70,14 @@ class Tube:
     """Shear modulus G [Pa], > 0."""
     density: float = 6450.0
     """Mass density rho [kg/m^3], >= 0 (NiTi: 6450). Used for self-weight only."""
+    name: str = ""
+    """An optional label ("inner", "middle"): named in error messages and robot files, no physics."""
 
     def __post_init__(self):
         for name in TUBE_PARAMETERS:
             object.__setattr__(self, name, real(name, getattr(self, name)))
+        if not isinstance(self.name, str):
+            raise ValueError(f"name must be a string, got {self.name!r}")
         if self.outer_diameter <= 0:
             raise ValueError(f"outer_diameter must be > 0, got {mm(self.outer_diameter)}")
         if self.inner_diameter < 0:
@@ -149,8 +154,20 @@ class Robot:
 
     tubes: tuple[Tube, ...]
     """The tubes, innermost first (index 0 is the paper's tube 1)."""
+    name: str = ""
+    """An optional name of the robot (robot files, plots, recordings); no physics."""
+    notes: str = ""
+    """Free text: where the values come from, what was measured, by whom."""
+    calibration: Calibration | None = None
+    """Joint offsets and base registration fitted to measurements (``ctr_casadi.calibrate``);
+    None for a robot described by its nominal values only."""
 
     def __post_init__(self):
+        for label in ("name", "notes"):
+            if not isinstance(getattr(self, label), str):
+                raise ValueError(f"{label} must be a string, got {getattr(self, label)!r}")
+        if self.calibration is not None and not isinstance(self.calibration, Calibration):
+            raise ValueError(f"calibration must be a Calibration or None, got {type(self.calibration).__name__}")
         if isinstance(self.tubes, Tube):
             raise ValueError("tubes must be a sequence of Tube (innermost first), got a single Tube")
         try:
@@ -168,6 +185,8 @@ class Robot:
                     f"tubes must nest: outer_diameter of tubes[{k}] ({tubes[k].outer_diameter}) "
                     f"must be < inner_diameter of tubes[{k + 1}] ({tubes[k + 1].inner_diameter})"
                 )
+        if self.calibration is not None and self.calibration.n_tubes != len(tubes):
+            raise ValueError(f"calibration has offsets for {self.calibration.n_tubes} tubes, the robot has {len(tubes)}")
         object.__setattr__(self, "tubes", tubes)
 
     @property
