@@ -13,7 +13,9 @@ from .apps.batch import solve_batch
 from .apps.paths import PathResult, PathSettings, follow_path
 from .description import presets
 from .description.loads import DEFAULT_GRAVITY, Loads
+from .description.calibration import Calibration
 from .description.robot import Actuation, Robot, Tube
+from .description.robot_file import load_robot  # also attaches Robot.from_file / Robot.to_file
 from .models.cosserat import CosseratModel
 from .models.pcc import PCCModel
 from .models.pcs import PCSModel
@@ -23,6 +25,7 @@ from .numerics.status import SolveStatus
 
 __all__ = [
     "Actuation",
+    "Calibration",
     "CosseratModel",
     "DEFAULT_GRAVITY",
     "Loads",
@@ -36,6 +39,7 @@ __all__ = [
     "SolverSettings",
     "SolveStatus",
     "Tube",
+    "load_robot",
     "codegen",
     "jacobians",
     "solve_batch",

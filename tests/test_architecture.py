@@ -26,8 +26,11 @@ LAYERS = {
     "analysis": 4,
     "codegen": 5,
     "apps": 6,
+    "calibrate": 6,
+    "design": 6,
     "cli": 7,
     "bench": 7,
+    "presets": 0,  # ctr_casadi/presets.py: the name docs/conventions.md uses for description.presets
 }
 TOP = max(LAYERS.values()) + 1
 """The layer of ``ctr_casadi/__init__.py``."""

@@ -26,10 +26,34 @@ LENGTH_TOLERANCE = 1e-12
 PLAUSIBLE_DIAMETER = 10e-3
 PLAUSIBLE_LENGTH = 2.0
 PLAUSIBLE_MODULUS = (1e6, 1e13)
+#: Above this |alpha| [rad] (four turns) a base rotation is almost surely in degrees; a beta above
+#: ``PLAUSIBLE_LENGTH`` is almost surely in mm. The actuation is still built, with one warning.
+PLAUSIBLE_ROTATION = 8 * math.pi
 
 
 class ImplausibleValueWarning(UserWarning):
     """A value that is valid but probably given in the wrong unit."""
+
+
+def implausible_actuation(alpha: Sequence[float], beta: Sequence[float]) -> list[str]:
+    """The unit warnings of an actuation (empty if plausible): the largest |alpha| over
+    ``PLAUSIBLE_ROTATION`` ("alpha is in rad") and the largest beta over ``PLAUSIBLE_LENGTH``."""
+    found = []
+    k = int(np.argmax(np.abs(alpha))) if len(alpha) else 0
+    if len(alpha) and abs(alpha[k]) > PLAUSIBLE_ROTATION:
+        found.append(f"alpha is in rad: alpha[{k}] = {alpha[k]:.6g} (over four turns, {PLAUSIBLE_ROTATION:.4g} rad) "
+                     f"looks like degrees ({math.radians(alpha[k]):.6g} rad)")
+    k = int(np.argmax(np.abs(beta))) if len(beta) else 0
+    if len(beta) and abs(beta[k]) > PLAUSIBLE_LENGTH:
+        found.append(f"beta is in m: beta[{k}] = {beta[k]:.6g} m (over {PLAUSIBLE_LENGTH:g} m) looks like mm "
+                     f"({beta[k] * 1e-3:.6g} m)")
+    return found
+
+
+def beta_unit_hint(beta: Sequence[float]) -> str:
+    """" (beta is in m: 120 looks like mm)" for a beta error whose numbers suggest mm, else ""."""
+    largest = max(beta, key=abs, default=0.0)
+    return f" (beta is in m: {largest:.6g} looks like mm)" if abs(largest) > PLAUSIBLE_LENGTH else ""
 
 
 def mm(length: float) -> str:
@@ -95,9 +119,9 @@ class Tube:
         self._warn_if_implausible()
         for name in ("youngs_modulus", "shear_modulus"):
             if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name):.6g} Pa")
         if self.density < 0:
-            raise ValueError(f"density must be >= 0, got {self.density}")
+            raise ValueError(f"density must be >= 0, got {self.density:.6g} kg/m^3")
 
     def _warn_if_implausible(self) -> None:
         for name in ("inner_diameter", "outer_diameter"):
@@ -150,7 +174,11 @@ class Tube:
 
 @dataclass(frozen=True)
 class Robot:
-    """Concentric tubes, innermost first. Tube i must fit inside tube i+1."""
+    """Concentric tubes, innermost first. Tube i must fit inside tube i+1.
+
+    ``Robot.from_file(path)`` and ``robot.to_file(path)`` read and write TOML robot files
+    (docs/robot-file.md); they are defined in ``robot_file.py`` and attached there, since this
+    module cannot import it (robot_file builds Robots: an import cycle)."""
 
     tubes: tuple[Tube, ...]
     """The tubes, innermost first (index 0 is the paper's tube 1)."""
@@ -182,8 +210,8 @@ class Robot:
         for k in range(len(tubes) - 1):
             if tubes[k].outer_diameter >= tubes[k + 1].inner_diameter:
                 raise ValueError(
-                    f"tubes must nest: outer_diameter of tubes[{k}] ({tubes[k].outer_diameter}) "
-                    f"must be < inner_diameter of tubes[{k + 1}] ({tubes[k + 1].inner_diameter})"
+                    f"tubes must nest: outer_diameter of tubes[{k}] ({mm(tubes[k].outer_diameter)}) "
+                    f"must be < inner_diameter of tubes[{k + 1}] ({mm(tubes[k + 1].inner_diameter)})"
                 )
         if self.calibration is not None and self.calibration.n_tubes != len(tubes):
             raise ValueError(f"calibration has offsets for {self.calibration.n_tubes} tubes, the robot has {len(tubes)}")
@@ -229,6 +257,13 @@ class Actuation:
                              f"{len(beta)} beta values ({short} must have length {length})")
         object.__setattr__(self, "alpha", alpha)
         object.__setattr__(self, "beta", beta)
+        self.warn_if_implausible()
+
+    def warn_if_implausible(self) -> None:
+        """One ``ImplausibleValueWarning`` per field whose value suggests the wrong unit (degrees
+        for rad, mm for m: ``implausible_actuation``); the actuation stays valid."""
+        for message in implausible_actuation(self.alpha, self.beta):
+            warnings.warn(message, ImplausibleValueWarning, stacklevel=4)
 
     @property
     def q(self) -> np.ndarray:
@@ -253,12 +288,13 @@ class Actuation:
         b = self.beta
         for k in range(n):
             if b[k] < 0:
-                raise ValueError(f"beta must be >= 0, got beta[{k}] = {mm(b[k])} (the base of a tube is behind the base plate)")
+                raise ValueError(f"beta must be >= 0, got beta[{k}] = {mm(b[k])} (the base of a tube is behind the base "
+                                 f"plate){beta_unit_hint(b)}")
         for k in range(n - 1):
             if b[k] < b[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(
                     f"beta must be non-increasing from the innermost tube out "
-                    f"(beta[{k}] >= beta[{k + 1}]), got {mm(b[k])} < {mm(b[k + 1])}"
+                    f"(beta[{k}] >= beta[{k + 1}]), got {mm(b[k])} < {mm(b[k + 1])}{beta_unit_hint(b)}"
                 )
         tips = self.tip_arc_lengths(robot)
         for k in range(n):
@@ -266,13 +302,13 @@ class Actuation:
                 outermost = "the outermost tube's tip" if k == n - 1 else f"tube {k}'s tip"
                 raise ValueError(
                     f"{outermost} must lie beyond the base plate: it is {mm(-tips[k])} behind it "
-                    f"(l = L - beta = {mm(robot.tubes[k].length)} - {mm(b[k])})"
+                    f"(l = L - beta = {mm(robot.tubes[k].length)} - {mm(b[k])}){beta_unit_hint(b)}"
                 )
         for k in range(n - 1):
             if tips[k] < tips[k + 1] - LENGTH_TOLERANCE:
                 raise ValueError(
                     f"tube tips must be non-increasing from the innermost tube out: tube {k}'s tip "
-                    f"(l = L - beta = {mm(tips[k])}) lies behind tube {k + 1}'s ({mm(tips[k + 1])})"
+                    f"(l = L - beta = {mm(tips[k])}) lies behind tube {k + 1}'s ({mm(tips[k + 1])}){beta_unit_hint(b)}"
                 )
 
     def tip_arc_lengths(self, robot: Robot) -> np.ndarray:
@@ -310,7 +346,9 @@ def validate_actuations(actuations, robot: Robot, what: str = "actuations") -> n
     if rows.size:
         k = int(rows[0])
         try:
-            Actuation.from_q(Q[k]).validate_for(robot)
+            with warnings.catch_warnings():  # the error names the unit ("beta is in m") if it is the cause
+                warnings.simplefilter("ignore", ImplausibleValueWarning)
+                Actuation.from_q(Q[k]).validate_for(robot)
         except ValueError as error:
             raise ValueError(f"{what}[{k}]: {error} ({rows.size} of {len(Q)} rows break the actuation rules)") from None
         raise RuntimeError(f"{what}[{k}]: the vectorized actuation rules disagree with Actuation.validate_for")
