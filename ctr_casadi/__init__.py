@@ -7,7 +7,8 @@ Jacobians) -> ``codegen`` (generated C) -> ``apps`` (paths, batches, Rerun, figu
 ``cli`` and ``bench``.
 """
 
-from . import codegen
+from . import calibrate, codegen
+from . import design
 from .analysis import jacobians
 from .apps.batch import solve_batch
 from .apps.paths import PathResult, PathSettings, follow_path

@@ -28,6 +28,7 @@ from __future__ import annotations
 import csv
 import math
 import sys
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -35,7 +36,8 @@ import numpy as np
 from tqdm import tqdm
 
 from ..description.loads import Loads
-from ..description.robot import Actuation, Robot
+from ..description.robot import (PLAUSIBLE_LENGTH, PLAUSIBLE_ROTATION, Actuation, ImplausibleValueWarning, Robot,
+                                 implausible_actuation, validate_actuations)
 from ..description.validation import count, flag, positive, setting, validate_fields
 from ..models.solution import Solution
 from ..numerics.status import SolveStatus
@@ -147,7 +149,13 @@ class PathResult:
         return np.array([step.solution.actuation.q for step in self.steps])
 
     def write_csv(self, path) -> None:
-        """One row per step: actuation, tip, solver statistics, torsions, stability, snap flags."""
+        """One row per step: actuation, tip, solver statistics, torsions, stability, snap flags.
+
+        This is a *result* file, not a path to follow: its columns are ``step, path_s,
+        alpha_0 .. alpha_{n-1}, beta_0 .. beta_{n-1}`` (0-based, the Python tube index) and then
+        the tip and solver columns. The *input* of ``ctr-casadi path --actuations`` has only the
+        columns ``alpha_1 .. alpha_n, beta_1 .. beta_n`` (1-based, the paper's numbering;
+        ``apps.actuation_files``), which tells the two apart and names this one if it is given."""
         if not self.steps:
             raise ValueError("cannot write an empty path result")
         n = self.steps[0].solution.twist_angle.shape[1]
@@ -197,6 +205,68 @@ def path_lengths(actuations: Sequence[Actuation], rotation_length: float) -> np.
     return np.concatenate([[0.0], np.cumsum(ds)])
 
 
+def warn_implausible_rows(Q: np.ndarray, n: int, where: Callable[[int], str]) -> None:
+    """One ``ImplausibleValueWarning`` for the rows of a (K, 2n) array [alpha | beta] whose values
+    suggest the wrong unit (``implausible_actuation``): it names the first such row by
+    ``where(k)`` and counts the others."""
+    with np.errstate(invalid="ignore"):
+        odd = (np.abs(Q[:, :n]) > PLAUSIBLE_ROTATION).any(axis=1) | (np.abs(Q[:, n:]) > PLAUSIBLE_LENGTH).any(axis=1)
+    rows = np.flatnonzero(odd)
+    if rows.size:
+        k = int(rows[0])
+        more = f" (and {rows.size - 1} more rows)" if rows.size > 1 else ""
+        message = "; ".join(implausible_actuation(tuple(Q[k, :n]), tuple(Q[k, n:])))
+        warnings.warn(f"{where(k)}: {message}{more}", ImplausibleValueWarning, stacklevel=3)
+
+
+def step_actuations(actuations, robot: Robot | None) -> list[Actuation]:
+    """The steps of a path as validated ``Actuation``s: a sequence of ``Actuation`` or a (K, 2n)
+    array [alpha | beta] (one row per step). Every error names its step, ``actuations[k]: ...``;
+    the rows of an array whose values suggest the wrong unit give one warning."""
+    items = actuations if isinstance(actuations, np.ndarray) else list(actuations)
+    if len(items) == 0:
+        raise ValueError("actuations must contain at least one Actuation (or one row [alpha | beta])")
+    if isinstance(items, np.ndarray) or not any(isinstance(a, Actuation) for a in items):
+        if robot is None:
+            raise ValueError("actuations as a (K, 2n) array need a model with a robot (model.robot)")
+        Q = validate_actuations(items, robot, "actuations")
+        warn_implausible_rows(Q, robot.n_tubes, lambda k: f"actuations[{k}]")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ImplausibleValueWarning)  # warned once above
+            return [Actuation.from_q(q) for q in Q]
+    for k, actuation in enumerate(items):
+        if not isinstance(actuation, Actuation):
+            raise ValueError(f"actuations[{k}] must be a ctr_casadi.Actuation, got {type(actuation).__name__}")
+        if robot is not None:
+            try:
+                actuation.validate_for(robot)
+            except ValueError as error:
+                raise ValueError(f"actuations[{k}]: {error}") from None
+    return items
+
+
+def _step_loads(loads, actuations: list[Actuation], robot: Robot | None) -> list:
+    """One ``Loads`` (or None) per step, each checked against its step's actuation."""
+    if loads is None or isinstance(loads, Loads):
+        step_loads = [loads] * len(actuations)
+    else:
+        step_loads = list(loads)
+        if len(step_loads) != len(actuations):
+            raise ValueError(
+                f"loads must be one Loads or one per actuation ({len(actuations)}), got {len(step_loads)}"
+            )
+    for k, (load, actuation) in enumerate(zip(step_loads, actuations)):
+        if load is not None and not isinstance(load, Loads):
+            raise ValueError(f"loads[{k}] must be a ctr_casadi.Loads or None, got {type(load).__name__}")
+        if load is not None and robot is not None:
+            try:
+                load.validate_for(robot, actuation)
+            except ValueError as error:
+                label = "loads" if isinstance(loads, Loads) else f"loads[{k}]"
+                raise ValueError(f"actuations[{k}]: {label}: {error}") from None
+    return step_loads
+
+
 def follow_path(
     model,
     actuations: Sequence[Actuation],
@@ -209,27 +279,18 @@ def follow_path(
 ) -> PathResult:
     """Solve ``model`` along ``actuations``, warm-starting each step from the previous one.
 
-    ``loads`` is one ``Loads`` for every step, a sequence with one per step, or None (unloaded).
+    ``actuations`` is a sequence of ``Actuation`` or a (K, 2n) array [alpha | beta], one row per
+    step; every step (and its loads) is validated before the first solve, and an error names its
+    step (``actuations[6]: beta must be ...``). ``loads`` is one ``Loads`` for every step, a sequence with one per step, or None (unloaded).
     ``guess`` seeds the first step. ``on_step(step, total)`` is called after each step (progress
     bars, live Rerun streaming). Steps that do not converge are kept and reported as such
     (``PathResult.converged``); the next step then warm-starts from the last converged one.
     ``progress``: a tqdm bar on stderr (None: only for paths over ``PROGRESS_MIN_STEPS`` steps).
     """
     settings = settings or PathSettings()
-    actuations = list(actuations)
-    if not actuations:
-        raise ValueError("actuations must contain at least one Actuation")
-    for k, actuation in enumerate(actuations):
-        if not isinstance(actuation, Actuation):
-            raise ValueError(f"actuations[{k}] must be a ctr_casadi.Actuation, got {type(actuation).__name__}")
-    if loads is None or isinstance(loads, Loads):
-        step_loads = [loads] * len(actuations)
-    else:
-        step_loads = list(loads)
-        if len(step_loads) != len(actuations):
-            raise ValueError(
-                f"loads must be one Loads or one per actuation ({len(actuations)}), got {len(step_loads)}"
-            )
+    robot = getattr(model, "robot", None)
+    actuations = step_actuations(actuations, robot)
+    step_loads = _step_loads(loads, actuations, robot)
     s = path_lengths(actuations, settings.rotation_length)
     result = PathResult(model=getattr(model, "name", type(model).__name__), robot=getattr(model, "robot", None))
     previous: PathStep | None = None

@@ -46,7 +46,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch-density", type=int, default=None,
                         help="the batch is as dense as a sweep of this many configurations (default 1e6, quick 1e5)")
     parser.add_argument("--build-dir", type=Path, default=None, help="generated libraries and the table (default: "
-                        "$CTR_CASADI_BUILD_DIR or ./ctr_casadi_build)")
+                        "$CTR_CASADI_BUILD_DIR or ~/.cache/ctr_casadi)")
     parser.add_argument("--output", type=Path, default=None, help="Markdown file (default <build dir>/benchmark.md)")
     parser.add_argument("--write-docs", action="store_true", help=f"also write {DOCS_TABLE}")
     return parser

@@ -1,13 +1,20 @@
 """The ``ctr-casadi`` command line.
 
-    ctr-casadi demo [--plot demo_backbone.png] [--json]
-    ctr-casadi solve --robot table2 --alpha A1 A2 A3 --beta B1 B2 B3 [--tip-force TUBE FX FY FZ]...
+    ctr-casadi demo [--robot table2|FILE.toml] [--plot demo_backbone.png] [--json]
+    ctr-casadi solve --robot table2|table5|FILE.toml --alpha A1 A2 A3 --beta B1 B2 B3 [--tip-force TUBE FX FY FZ]...
                      [--tip-moment MX MY MZ] [--point-force S FX FY FZ]... [--distributed-force FX FY FZ]
                      [--gravity [GX GY GZ]] [--model cosserat|pcs|pcc] [--json] [--plot out.png]
-    ctr-casadi path --preset table6-1 [--rerun out.rrd] [--plot out.png] [--csv out.csv]
+    ctr-casadi path (--preset table6-1 | --actuations STEPS.csv [--robot table2|FILE.toml])
+                    [--rerun out.rrd] [--plot out.png] [--csv out.csv]
 
+``--actuations`` takes a header ``alpha_1 .. alpha_n, beta_1 .. beta_n`` [rad, m] and one row per
+step (``apps.actuation_files``); ``--csv`` writes a result (``step, path_s, alpha_0 ..``, tips,
+solver statistics), which is not an ``--actuations`` file. Every input (robot, actuations, loads,
+outputs) is checked before a model is built, so a bad one fails at once, never after a C build.
 Bad input exits with status 2 and one line on stderr naming the field and the rule; a solve that
-does not converge exits with status 1 (the result is still printed). All argument parsing of the
+does not converge exits with status 1 (the result is still printed). A valid but implausible
+value (an angle in degrees, a length in mm) is solved as given, with one line
+``ctr-casadi: warning: ...`` naming the unit expected. All argument parsing of the
 project lives in this package (``arguments``); the subcommands are in ``commands``.
 """
 
@@ -15,51 +22,53 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 
-from .arguments import (ROBOTS, Parser, add_load_arguments, add_model_arguments, add_rerun_arguments,
-                        finite_float)
+from . import commands
+from . import export_command
+from . import design_command
+from . import calibrate_command
 from ..apps.rerun_sinks import ViewerUnavailable
-from .commands import run_demo, run_path, run_solve
+from .arguments import Parser
+
+#: The subcommands, in the order of ``ctr-casadi --help``: each is a ``register(sub)`` that adds its
+#: parser to the subparsers ``sub`` and sets ``run`` (a function of the parsed arguments returning
+#: the exit code). A new subcommand module adds one line here.
+SUBCOMMANDS = (
+    commands.register_demo,
+    commands.register_solve,
+    commands.register_path,
+    export_command.register,
+    design_command.register,
+    calibrate_command.register,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="ctr-casadi", description="Shapes of externally loaded concentric tube robots.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-
-    demo = sub.add_parser("demo", help="the Table 2 robot under the Table 3 point forces")
-    add_model_arguments(demo)
-    demo.add_argument("--plot", default="demo_backbone.png", help="backbone PNG (default demo_backbone.png)")
-    demo.add_argument("--json", action="store_true", help="print one JSON object")
-    demo.add_argument("--compare", action=argparse.BooleanOptionalAction, default=True,
-                      help="also solve PCS and PCC and draw them against the --model solution (default on)")
-    demo.set_defaults(run=run_demo)
-
-    solve = sub.add_parser("solve", help="solve one configuration")
-    solve.add_argument("--robot", default="table2", help=f"preset robot: {', '.join(ROBOTS)}")
-    solve.add_argument("--alpha", nargs="+", type=finite_float, required=True, help="base rotations [rad]")
-    solve.add_argument("--beta", nargs="+", type=finite_float, required=True, help="base positions [m]")
-    add_load_arguments(solve)
-    add_model_arguments(solve)
-    solve.add_argument("--json", action="store_true", help="print one JSON object")
-    solve.add_argument("--plot", help="write a backbone PNG")
-    solve.set_defaults(run=run_solve)
-
-    path = sub.add_parser("path", help="follow an actuator path (warm starts, snap detection)",
-                          description="Solve a sequence of actuations with warm starts and flag snaps.")
-    path.add_argument("--preset", required=True, help="table6-1 .. table6-4 (the paper's Table 6 paths)")
-    path.add_argument("--stride", type=int, default=1, help="keep every stride-th sample of the path")
-    add_model_arguments(path)
-    add_load_arguments(path)
-    path.add_argument("--cold", action="store_true", help="do not warm-start (every step from the cold guess)")
-    path.add_argument("--csv", help="write one row per step to this CSV file")
-    path.add_argument("--plot", help="write an overview figure (shapes, tip trajectory, solver statistics) to this PNG")
-    path.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    add_rerun_arguments(path)
-    path.set_defaults(run=run_path)
+    sub = parser.add_subparsers(dest="command", parser_class=Parser, metavar="COMMAND")
+    for register in SUBCOMMANDS:
+        register(sub)
+    parser.set_defaults(run=lambda args: _no_command(sub))
     return parser
 
 
+def _no_command(sub) -> int:
+    raise ValueError(f"a command is required: {', '.join(sub.choices)} (ctr-casadi COMMAND --help for its options)")
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as the one line ``ctr-casadi: warning: ...`` on stderr (no source location)."""
+    print(f"ctr-casadi: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    with warnings.catch_warnings():
+        warnings.showwarning = _warning_line
+        return _main(argv)
+
+
+def _main(argv) -> int:
     try:
         args = build_parser().parse_args(argv)
         return args.run(args)
@@ -74,4 +83,4 @@ def main(argv=None) -> int:
         return 2
 
 
-__all__ = ["build_parser", "main"]
+__all__ = ["SUBCOMMANDS", "build_parser", "main"]

@@ -12,14 +12,16 @@ import os
 import sys
 
 from ..apps.rerun_sinks import RerunSink
-from ..description import presets
 from ..description.loads import DEFAULT_GRAVITY, Loads
+from ..description.robot import Robot
+from ..description.robot_file import PRESETS, load_robot
 from ..models.cosserat import CosseratModel
 from ..models.pcc import PCCModel
 from ..models.pcs import PCSModel
 from ..models.pcs_pieces import ORDERS
 
-ROBOTS = {"table2": presets.table2, "table5": presets.table5}
+#: The robots ``--robot`` knows by name (anything else is a .toml robot file).
+ROBOTS = tuple(PRESETS)
 MODELS = ("cosserat", "pcs", "pcc")
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -90,6 +92,27 @@ def check_output_path(option: str, path, suffixes: tuple[str, ...]) -> None:
         raise ValueError(f"{option}: folder {folder!r} is not writable")
 
 
+def add_robot_argument(parser: argparse.ArgumentParser) -> None:
+    """``--robot``: a preset name or a TOML robot file (``robot_from_argument``)."""
+    parser.add_argument("--robot", default="table2",
+                        help=f"a preset ({', '.join(ROBOTS)}; default table2) or a .toml robot file (SI units)")
+
+
+def robot_from_argument(text: str) -> Robot:
+    """The robot of ``--robot``: a preset name or a path ending in .toml (``load_robot``)."""
+    if text not in ROBOTS and not text.lower().endswith(".toml"):
+        raise ValueError(f"--robot must be a preset ({', '.join(ROBOTS)}) or a .toml robot file, got {text!r}")
+    try:
+        return load_robot(text)
+    except ValueError as error:
+        raise ValueError(f"--robot: {error}") from None
+
+
+def robot_label(robot: Robot, spec: str) -> str:
+    """How output names the robot of ``--robot spec``: its own name, else the preset or file name."""
+    return robot.name or os.path.basename(spec)
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """Model choice and discretization (shared by the subcommands that solve)."""
     parser.add_argument("--model", choices=MODELS, default="cosserat", help="shape model (default cosserat)")
@@ -119,6 +142,12 @@ def add_load_arguments(parser: argparse.ArgumentParser) -> None:
                         help="uniform force per length [N/m] over the exposed robot")
     parser.add_argument("--gravity", nargs="*", type=finite_float, metavar="G",
                         help=f"self-weight; no value = {DEFAULT_GRAVITY} m/s^2, or GX GY GZ")
+
+
+def loads_given(args) -> bool:
+    """Whether any option of ``add_load_arguments`` was given."""
+    return bool(args.tip_force or args.tip_moment is not None or args.point_force
+                or args.distributed_force is not None or args.gravity is not None)
 
 
 def loads_from(args) -> Loads:

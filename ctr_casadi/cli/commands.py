@@ -4,23 +4,74 @@ ValueError, which ``main`` turns into one line and exit code 2)."""
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import sys
+import warnings
 
 from tqdm import tqdm
 
 from ..apps.figures import plot_backbone_views, plot_path_overview, save_figure
-from ..apps.paths import PathSettings, PathStep, follow_path
+from ..apps.actuation_files import read_actuations_csv
+from ..apps.paths import PathSettings, PathStep, follow_path, step_actuations
 from ..apps.rerun_logging import RerunLogger
 from ..apps.rerun_sinks import wait_for_viewer
 from ..description import presets
-from ..description.robot import Actuation
+from ..description.robot import Actuation, ImplausibleValueWarning
 from ..models.pcc import PCCModel
 from ..models.pcs import PCSModel
-from .arguments import PLOT_SUFFIXES, ROBOTS, check_output_path, loads_from, make_model, sink_from_args
+from .arguments import (PLOT_SUFFIXES, add_load_arguments, add_model_arguments, add_rerun_arguments,
+                        add_robot_argument, check_output_path, finite_float, loads_from, loads_given, make_model,
+                        robot_from_argument, robot_label, sink_from_args)
 
 #: Paths with more steps than this get a progress bar on stderr.
 PROGRESS_MIN_STEPS = 20
+
+
+def register_demo(sub) -> None:
+    demo = sub.add_parser("demo", help="one robot at a default actuation (table2: the README's, under the Table 3 forces)",
+                          description=f"Solve one robot at its demo actuation ({DEMO_RULE}).")
+    add_robot_argument(demo)
+    add_model_arguments(demo)
+    add_load_arguments(demo)
+    demo.add_argument("--plot", default="demo_backbone.png", help="backbone PNG (default demo_backbone.png)")
+    demo.add_argument("--json", action="store_true", help="print one JSON object")
+    demo.add_argument("--compare", action=argparse.BooleanOptionalAction, default=True,
+                      help="also solve PCS and PCC and draw them against the --model solution (default on)")
+    demo.set_defaults(run=run_demo)
+
+
+def register_solve(sub) -> None:
+    solve = sub.add_parser("solve", help="solve one configuration")
+    add_robot_argument(solve)
+    solve.add_argument("--alpha", nargs="+", type=finite_float, required=True, help="base rotations [rad]")
+    solve.add_argument("--beta", nargs="+", type=finite_float, required=True, help="base positions [m]")
+    add_load_arguments(solve)
+    add_model_arguments(solve)
+    solve.add_argument("--json", action="store_true", help="print one JSON object")
+    solve.add_argument("--plot", help="write a backbone PNG")
+    solve.set_defaults(run=run_solve)
+
+
+def register_path(sub) -> None:
+    path = sub.add_parser("path", help="follow an actuator path (warm starts, snap detection)",
+                          description="Solve a sequence of actuations with warm starts and flag snaps.")
+    given = path.add_mutually_exclusive_group(required=True)
+    given.add_argument("--preset", help="table6-1 .. table6-4 (the paper's Table 6 paths, Table 5 robot)")
+    given.add_argument("--actuations", metavar="FILE.csv",
+                       help="one step per row under the header alpha_1..alpha_n,beta_1..beta_n [rad, m] "
+                            "(not the --csv result format)")
+    path.add_argument("--robot", help="with --actuations: a preset or a .toml robot file (default table2)")
+    path.add_argument("--stride", type=int, default=1, help="keep every stride-th step (the first and last kept)")
+    add_model_arguments(path)
+    add_load_arguments(path)
+    path.add_argument("--cold", action="store_true", help="do not warm-start (every step from the cold guess)")
+    path.add_argument("--csv", help="write the result, one row per step (step, path_s, alpha_0.., tip, solver)")
+    path.add_argument("--plot", help="write an overview figure (shapes, tip trajectory, solver statistics) to this PNG")
+    path.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_rerun_arguments(path)
+    path.set_defaults(run=run_path)
 
 
 def report(sol, args, title: str, robot=None, compare=()) -> int:
@@ -51,50 +102,118 @@ def report(sol, args, title: str, robot=None, compare=()) -> int:
     return 0 if sol.converged else 1
 
 
+def numbers(values) -> str:
+    """A vector as short text, "(0, 1.5708, 3.1416)" (no float noise)."""
+    return "(" + ", ".join(f"{value:.6g}" for value in values) + ")"
+
+
+def checked_actuation(robot, alpha, beta) -> Actuation:
+    """The ``--alpha``/``--beta`` actuation, checked against the robot before any model exists."""
+    n = robot.n_tubes
+    for option, values in (("--alpha", alpha), ("--beta", beta)):
+        if len(values) != n:
+            raise ValueError(f"{option[2:]} must have length {n} (one per tube of the robot), got {len(values)} "
+                             f"({option} {' '.join(f'{v:g}' for v in values)})")
+    with warnings.catch_warnings(record=True) as caught:  # a unit warning only if the actuation is valid:
+        warnings.simplefilter("always", ImplausibleValueWarning)  # an error says it too ("beta is in m")
+        actuation = Actuation(alpha, beta)
+        actuation.validate_for(robot)
+    for warning in caught:
+        warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
+    return actuation
+
+
 def run_solve(args) -> int:
-    if args.robot not in ROBOTS:
-        raise ValueError(f"--robot must be one of {sorted(ROBOTS)}, got {args.robot!r}")
     check_output_path("--plot", args.plot, PLOT_SUFFIXES)
-    robot = ROBOTS[args.robot]()
-    actuation = Actuation(args.alpha, args.beta)
+    robot = robot_from_argument(args.robot)
+    actuation = checked_actuation(robot, args.alpha, args.beta)
     loads = loads_from(args)
+    loads.validate_for(robot, actuation)  # every input checked before a model (or its library) is built
     model = make_model(args, robot)
     sol = model.solve(actuation, loads)
-    return report(sol, args, f"{args.robot} robot, alpha={list(actuation.alpha)}, beta={list(actuation.beta)}",
-                  robot=robot)
+    return report(sol, args, f"{robot_label(robot, args.robot)} robot, alpha={numbers(actuation.alpha)} rad, "
+                             f"beta={numbers(actuation.beta)} m", robot=robot)
+
+
+#: How ``demo`` actuates a robot other than table2 (``demo_actuation``).
+DEMO_RULE = ("table2: the README's actuation under the Table 3 tip forces; any other robot: alpha = 0, "
+             "beta_n = half the outermost tube's straight length, beta_i = beta_(i+1) + (L_i - L_(i+1)) / 2, "
+             "no load unless given")
+
+
+def demo_actuation(robot) -> Actuation:
+    """The demo actuation of a robot other than table2 (``DEMO_RULE``): no rotation; the outermost
+    tube's base half its straight length behind the plate; each inner tube's base behind the next
+    one's by half their length difference. Then beta_i - beta_(i+1) = l_i - l_(i+1) =
+    (L_i - L_(i+1)) / 2 and l_n = Lc_n + Ls_n / 2 > 0: valid whenever the tube lengths do not
+    increase outward, which any valid actuation needs (beta_i - beta_(i+1) in [0, L_i - L_(i+1)]);
+    otherwise ``validate_for`` names the rule broken."""
+    tubes = robot.tubes
+    beta = [tubes[-1].straight_length / 2]
+    for inner, outer in zip(reversed(tubes[:-1]), reversed(tubes[1:])):
+        beta.insert(0, beta[0] + (inner.length - outer.length) / 2)
+    actuation = Actuation((0.0,) * robot.n_tubes, tuple(beta))
+    actuation.validate_for(robot)
+    return actuation
 
 
 def run_demo(args) -> int:
     check_output_path("--plot", args.plot, PLOT_SUFFIXES)
-    robot = presets.table2()
+    robot = robot_from_argument(args.robot)
+    table2 = args.robot == "table2"
+    actuation = presets.demo_actuation() if table2 else demo_actuation(robot)
+    loads = loads_from(args)
+    if table2 and not loads_given(args):
+        loads, what = presets.table3_loads(), "the Table 3 point forces"
+    else:
+        what = "the loads given" if loads_given(args) else "no load"
+    loads.validate_for(robot, actuation)
     model = make_model(args, robot)
-    actuation, loads = presets.demo_actuation(), presets.table3_loads()
     sol = model.solve(actuation, loads)
     compare = []
     if args.compare:
         compare = [PCSModel(robot, pieces_per_section=args.pieces, order=args.order).solve(actuation, loads),
                    PCCModel(robot).solve(actuation, loads)]
-    title = "Table 2 robot under the Table 3 point forces, alpha=(0, pi/2, pi), beta=(0.12, 0.07, 0.06) m"
+    title = (f"{robot_label(robot, args.robot)} robot under {what}, alpha={numbers(actuation.alpha)} rad, "
+             f"beta={numbers(actuation.beta)} m")
     return report(sol, args, title, robot=robot, compare=compare)
 
 
 def preset_path(name: str, stride: int):
     """(robot, actuations) of ``--preset table6-K``."""
-    if not name.startswith("table6-"):
+    k = name[len("table6-"):] if name.startswith("table6-") else ""
+    if k not in ("1", "2", "3", "4"):
         raise ValueError(f"--preset must be table6-1 .. table6-4, got {name!r}")
-    try:
-        k = int(name.split("-", 1)[1])
-    except ValueError:
-        raise ValueError(f"--preset must be table6-1 .. table6-4, got {name!r}") from None
-    return presets.table5(), presets.table6_path(k, stride=stride)
+    return presets.table5(), presets.table6_path(int(k), stride=stride)
+
+
+def path_steps(args):
+    """(robot, actuations, label) of ``path``: a Table 6 preset or an ``--actuations`` file."""
+    if args.stride < 1:
+        raise ValueError(f"--stride must be an integer >= 1, got {args.stride}")
+    if args.preset is not None:
+        if args.robot not in (None, "table5"):
+            raise ValueError(f"--robot does not apply to --preset (the Table 6 paths are for table5), got {args.robot!r}")
+        robot, actuations = preset_path(args.preset, args.stride)
+        return robot, actuations, args.preset
+    robot = robot_from_argument(args.robot or "table2")
+    Q = read_actuations_csv(args.actuations, robot)
+    keep = list(range(0, len(Q), args.stride))
+    if keep[-1] != len(Q) - 1:
+        keep.append(len(Q) - 1)
+    return robot, Q[keep], os.path.basename(args.actuations)
 
 
 def run_path(args) -> int:
     """Run the ``path`` subcommand; returns the exit code (0 only if every step converged)."""
-    robot, actuations = preset_path(args.preset, args.stride)
+    robot, steps, label = path_steps(args)
+    actuations = step_actuations(steps, robot)
     loads = loads_from(args)
-    for actuation in actuations:
-        loads.validate_for(robot, actuation)
+    for k, actuation in enumerate(actuations):
+        try:
+            loads.validate_for(robot, actuation)
+        except ValueError as error:
+            raise ValueError(f"{label}: step {k}: {error}") from None
     sink = sink_from_args(args)
     check_output_path("--plot", args.plot, PLOT_SUFFIXES)
     check_output_path("--csv", args.csv, (".csv",))
@@ -105,7 +224,7 @@ def run_path(args) -> int:
     logger = RerunLogger(robot, sink, block_size=block) if sink is not None else None
     model = make_model(args, robot)
     show_progress = not args.no_progress and len(actuations) > PROGRESS_MIN_STEPS
-    bar = tqdm(total=len(actuations), desc=args.preset, unit="step", file=sys.stderr, disable=not show_progress)
+    bar = tqdm(total=len(actuations), desc=label, unit="step", file=sys.stderr, disable=not show_progress)
 
     def on_step(step: PathStep, total: int) -> None:
         if logger is not None:
@@ -130,7 +249,7 @@ def run_path(args) -> int:
         written.append(args.plot)
     failed = [step.index for step in result.steps if not step.solution.converged]
     print(
-        f"{args.preset}: {len(result)} steps, model {result.model}, "
+        f"{label}: {len(result)} steps, model {result.model}, "
         f"{len(result) - len(failed)} converged, {int(result.iterations.sum())} Newton iterations, "
         f"snaps at steps {result.snaps if result.snaps else 'none'}"
     )

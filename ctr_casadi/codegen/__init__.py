@@ -24,7 +24,14 @@ controller header (``header``, from ``templates/``) are compiled with the system
 (an NLP's kernels, say) into one library through the same build cache and loads them back as
 ``casadi.external``; CasADi's VM where there is no compiler.
 
-The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``solve``,
+One build serves every robot of a model shape: the design vector is a run-time input and not
+part of the build hash unless ``specialize`` (``plan``). Every build announces itself on one line
+on stderr (``announce``). ``export(model, directory)`` (``export``) writes the C of a model as a
+folder that builds on its own with CMake (sources, a controller header with the robot's design,
+``CMakeLists.txt``, ``example.c``, ``README.md``; ``ctr-casadi export``).
+
+The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``plan`` (a
+library's Functions, name and hash), ``announce``, ``export`` and ``export_text``, ``solve``,
 ``warm_step``, ``batch_chain``, ``roles`` (which Functions go into a library), ``header``,
 ``build``, ``ctypes_api`` (``CompiledFunction``, ``Workspace``, ``Sparsity``), ``stepper``
 (``WarmStepper``), ``runtime`` (``GeneratedModel``), ``functions`` (``compile_functions``),
@@ -38,10 +45,12 @@ from dataclasses import fields, replace
 
 from ..models.base import ShapeModel
 from . import backend
-from .build import build_hash, build_library
+from .build import build_hash
 from .functions import CompiledFunctions, FunctionBuildSettings, compile_functions
+from .export import Export, export, export_files
 from .header import controller_header
-from .roles import PYTHON_ONLY_ROLES, generated_function_roles, generated_functions, named_for_c
+from .plan import LibraryPlan, build_plan, plan_library
+from .roles import generated_function_roles, generated_functions
 from .batch_chain import BATCH_CHAIN_OUTPUTS, batch_chain_function
 from .ctypes_api import CompiledFunction, Sparsity, Workspace
 from .runtime import GeneratedModel, TipSolve
@@ -63,30 +72,19 @@ def generate(model: ShapeModel, out_dir=None, name: str | None = None, settings:
              announce=None, **overrides) -> GeneratedModel:
     """Generate, compile (or reuse) the C library of ``model``'s solve; returns a ``GeneratedModel``.
 
-    ``out_dir`` defaults to ``default_build_dir()``; each build lives in ``out_dir/<name>_<hash>/``.
+    ``out_dir`` defaults to ``default_build_dir()``; each build lives in ``out_dir/<name>_<hash>/``,
+    one per model shape (``plan``: the design vector is a run-time input, not in the hash, unless
+    ``specialize``), and the returned library runs with ``model``'s own design vector.
     ``name`` (a C identifier) prefixes every C symbol; default ``ctr_<model.name>`` (+ ``_spec``).
     Keyword ``overrides`` replace fields of ``settings`` (e.g. ``tolerance=1e-10, specialize=True``).
-    ``announce(folder)`` is called before a library is built (not when the cache has it).
+    Before a library is built (not when the cache has it) ``announce(folder)`` is called; None
+    (default) prints one line on stderr saying what is built where and why
+    (``announce.announce_build``), False prints nothing.
     """
-    if not isinstance(model, ShapeModel):
-        raise ValueError(f"model must be a ctr_casadi ShapeModel, got {type(model).__name__}")
     settings = _settings_with(settings, overrides)
-    if name is None:
-        name = "ctr_" + model.name + ("_spec" if settings.specialize else "")
-    if not (name.isidentifier() and name.isascii()):
-        raise ValueError(f"name must be a C identifier (letters, digits, _), got {name!r}")
-    compiler, cflags = settings.resolved_compiler(), settings.resolved_cflags()
-
-    functions = named_for_c(generated_function_roles(model, settings), name)
-    function_names = {role: f.name() for role, f in functions.items()}
-    design_tag = ",".join(f"{v:.17g}" for v in model.robot.design_vector())
-    digest = build_hash(list(functions.values()), compiler, cflags, f"name={name};design={design_tag}")
-    header = controller_header(model, name, {r: c for r, c in function_names.items() if r not in PYTHON_ONLY_ROLES},
-                               settings)
-    info = {"settings": dict(settings.__dict__), "functions": function_names}
-    build = build_library(default_build_dir() if out_dir is None else out_dir, name, digest,
-                          list(functions.values()), header, compiler, cflags, info, announce)
-    return GeneratedModel.from_build(model, build, settings, function_names)
+    plan = plan_library(model, name, settings)
+    build = build_plan(plan, out_dir, announce)
+    return GeneratedModel.from_build(model, build, settings, plan.function_names)
 
 
 def with_batch_chain(generated: GeneratedModel) -> GeneratedModel:
@@ -106,7 +104,9 @@ def with_batch_chain(generated: GeneratedModel) -> GeneratedModel:
 #: The compiled backend of ``model.solve`` (``backend``), registered with ``models.backends``.
 COMPILED_BACKEND = backend.register(generate)
 
-__all__ = ["BATCH_CHAIN_OUTPUTS", "COMPILED_BACKEND", "CodegenSettings", "CompiledFunction", "CompiledFunctions", "FunctionBuildSettings", "GeneratedModel", "Sparsity", "TipSolve",
+__all__ = ["BATCH_CHAIN_OUTPUTS", "COMPILED_BACKEND", "CodegenSettings", "CompiledFunction", "CompiledFunctions", "Export",
+           "FunctionBuildSettings", "GeneratedModel", "LibraryPlan", "Sparsity", "TipSolve", "build_plan",
+           "controller_header", "export", "export_files", "plan_library",
            "WARM_STEP_OUTPUTS", "WarmStep", "WarmStepper", "Workspace", "batch_chain_function", "build_hash", "compile_functions",
            "default_build_dir", "generate", "generated_function_roles", "generated_functions", "rootfinder",
            "solve_functions", "warm_step_function", "with_batch_chain"]

@@ -34,10 +34,10 @@ the VM. ``use_library(model, generated)`` serves a model from a library the call
 from __future__ import annotations
 
 import os
-import sys
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -46,6 +46,7 @@ from ..models import backends
 from ..models.base import ShapeModel
 from ..numerics.stability import det_sign, stability_margin
 from ..numerics.status import SolveStatus
+from .announce import announce_build
 from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
 from .runtime import GeneratedModel
 from .served_library import ModelLibrary
@@ -62,8 +63,8 @@ class BackendSettings:
     backend: str | None = setting(None, optional(one_of(*BACKENDS)))
     """"auto", "c" or "vm"; None: ``$CTR_CASADI_BACKEND`` if set, else "auto"."""
     build_dir: str | None = setting(None, optional(_folder))
-    """Folder of the model libraries; None: ``default_build_dir()`` ($CTR_CASADI_BUILD_DIR or
-    ./ctr_casadi_build)."""
+    """Folder of the model libraries; None: ``default_build_dir()`` ($CTR_CASADI_BUILD_DIR, else
+    the user's cache folder ~/.cache/ctr_casadi)."""
     announce: bool = setting(True, flag())
     """Print one line on stderr when a model's library is built (not found in the cache)."""
     rescue_in_vm: bool = setting(True, flag())
@@ -155,10 +156,19 @@ def use_library(model: ShapeModel, generated: GeneratedModel | None) -> None:
 
 
 def announce(model: ShapeModel, folder) -> None:
-    """The one line printed before a model's library is built."""
-    print(f"ctr_casadi: building the C library of this {model.name} model in {folder} (first compiled "
-          f"use of the model: no build with this hash in the cache; 10-70 s, once; "
-          f"{BACKEND_ENV}=vm skips it)", file=sys.stderr, flush=True)
+    """The one line printed before a model's library is built (``announce.announce_build``: the
+    model, its tubes, the folder, the reason; on stderr, above any progress bar)."""
+    folder = Path(folder)
+    name = folder.name.rsplit("_", 1)[0]
+    announce_build(model, folder, name, f"first compiled use of the model; 10-70 s, once; {BACKEND_ENV}=vm skips it")
+
+
+def check_inputs(model: ShapeModel, actuation, loads, guess, robot) -> None:
+    """``ShapeModel.encode``'s and the guess's ValueError (naming the field and the rule) for
+    inputs no library is needed to reject: raised before the first compiled call builds one."""
+    model.encode(actuation, loads, robot)
+    if guess is not None:
+        model._check_guess(guess)
 
 
 class CompiledBackend:
@@ -186,13 +196,15 @@ class CompiledBackend:
             served = model.__dict__.get("_compiled_backend")
             if served is None:
                 settings = backend_settings()
-                hook = (lambda folder: announce(model, folder)) if settings.announce else None
+                hook = (lambda folder: announce(model, folder)) if settings.announce else False
                 generated = self.generate(model, out_dir=settings.build_dir, settings=codegen_settings(model),
                                           announce=hook)
                 served = model.__dict__["_compiled_backend"] = ModelLibrary(model, generated)
         return served
 
     def solve(self, model, actuation, loads, guess, robot):
+        if model.__dict__.get("_compiled_backend") is None and resolved_backend() != "vm":
+            check_inputs(model, actuation, loads, guess, robot)  # before a library is built for them
         library = self.library(model)
         if library is None:
             return None

@@ -27,6 +27,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..description.validation import one_of, optional, setting, text, validate_fields, words
+from .announce import announce_functions
 from .build import Build, build_hash, build_library
 from .roles import named_for_c
 from .settings import CC_ENV, default_build_dir, find_compiler, resolve_cflags
@@ -66,8 +67,8 @@ class FunctionBuildSettings:
     compiler: str | None = setting(None, optional(text()))
     """C compiler; None: ``$CTR_CASADI_CC`` if set, else gcc, else cc (else: no compiler)."""
     build_dir: str | None = setting(None, optional(_folder))
-    """Folder of the builds; None: ``default_build_dir()`` ($CTR_CASADI_BUILD_DIR or
-    ./ctr_casadi_build)."""
+    """Folder of the builds; None: ``default_build_dir()`` ($CTR_CASADI_BUILD_DIR, else the
+    user's cache folder ~/.cache/ctr_casadi)."""
 
     def __post_init__(self):
         validate_fields(self)
@@ -142,6 +143,7 @@ def compile_functions(name: str, functions: dict, settings: FunctionBuildSetting
     cflags = settings.resolved_cflags()
     digest = build_hash(list(named.values()), compiler, cflags, f"name={name}")
     info = {"functions": {role: f.name() for role, f in named.items()}}
-    build = build_library(settings.directory(), name, digest, list(named.values()), None, compiler, cflags, info)
+    build = build_library(settings.directory(), name, digest, list(named.values()), None, compiler, cflags, info,
+                          lambda folder: announce_functions(folder, name, list(named)))
     externals = {role: ca.external(f.name(), str(build.library)) for role, f in named.items()}
     return CompiledFunctions(externals, "c", build)

@@ -1,10 +1,14 @@
 """The controller header ``<name>_controller.h``: sizes, load-vector and design-vector offsets, the
-robot's design vector, and a small workspace API over the generated functions.
+design vector where one belongs (``design_block``), and a small workspace API over the generated
+functions.
 
 The C lives in ``templates/`` as ``string.Template`` files (``${field}`` placeholders), so it reads
 as C: ``controller.h`` is the frame, ``workspace_init.h`` is repeated for every generated function,
 and a role that controllers call has its own block ``templates/<role>.h`` (``solve_tip.h``,
-``jacobians.h``, ``warm_step.h``). Every offset comes from the model's named layouts.
+``jacobians.h``, ``warm_step.h``; ``solve.h``, the full solve with the backbone states, only in an
+exported header: the cached one leaves the Python-only roles out). Every offset comes from the
+model's named layouts. The cached header claims no design vector (the library serves every
+robot of its shape); an export's header carries its robot's (``design_block``).
 
 Fields of the role blocks: ``prefix`` (the library name), ``p_arg`` (the ``p`` parameter, empty
 when the design is embedded) and ``set_p`` (the line passing it, empty then too).
@@ -22,6 +26,7 @@ from ..layout.validity import REASONS, InvalidInput
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from .settings import CodegenSettings
+from .solve import output_names
 
 _TEMPLATES = resources.files(__package__) / "templates"
 
@@ -72,6 +77,40 @@ def _load_offsets(model: ShapeModel) -> dict:
     }
 
 
+def _state_fields(model: ShapeModel) -> dict:
+    """The state-matrix rows (``model.state_layout``) and the solve's output indices of the full
+    solve's block (``templates/solve.h``)."""
+    layout, graph = model.state_layout, model.graph
+    names = output_names(graph) + ["load_continuation", "status", "invalid_input_bits"]
+    return {
+        "n_nodes": graph.sparsity_out(graph.index_out("states")).size2(), "state_rows": layout.size,
+        "state_s": layout.arc_length.start, "state_position": layout.position.start,
+        "state_frame": layout.frame.start, "state_moment": layout.moment.start,
+        "state_theta": layout.twist_angle.start, "state_tau": layout.torsion.start,
+        **{f"i_{name}": names.index(name) for name in ("z", "tip_position", "tip_rotation", "states", "residual_norm",
+                                                       "converged", "load_continuation", "status",
+                                                       "invalid_input_bits")},
+    }
+
+
+def design_block(model: ShapeModel, prefix: str, settings: CodegenSettings, embed: bool) -> str:
+    """The ``<prefix>_design`` array of the header: the design a specialized library embeds; with
+    ``embed`` (an export) the model's design vector for the caller to pass as p; else nothing (a
+    cached library serves every robot of its shape: it claims no design)."""
+    values = ", ".join(f"{v:.17g}" for v in model.robot.design_vector())
+    array = f"static const double {prefix}_design[{model.design_layout.size}] = {{{values}}};\n"
+    if settings.specialize:
+        return "/* the design vector embedded in this specialized library (p is not an input) */\n" + array
+    if not embed:
+        return (f"/* p is a run-time input: this library serves every robot of {model.n_tubes} tubes "
+                "(no design vector here; ctr_casadi.codegen.export writes one) */\n")
+    return (f"/* The design vector of the exported robot{' ' + repr(model.robot.name) if model.robot.name else ''}, "
+            "the p to pass. p is a run-time input of every function:\n"
+            f" * a caller may pass another design vector of the same layout ({prefix.upper()}_N_P numbers, "
+            f"{prefix.upper()}_P(i, j): tube i\n * innermost first, parameter j as above, SI units) "
+            "without regenerating the code. */\n" + array)
+
+
 def _fields(model: ShapeModel, prefix: str, settings: CodegenSettings) -> dict:
     design = model.design_layout
     if settings.specialize:
@@ -85,19 +124,21 @@ def _fields(model: ShapeModel, prefix: str, settings: CodegenSettings) -> dict:
         "tolerance": f"{settings.tolerance:g}", "tolerance_value": repr(settings.tolerance),
         "max_iter": settings.max_iter, "specialized": int(settings.specialize),
         "tube_parameters": ", ".join(TUBE_PARAMETERS), "p_width": design.width,
-        "design": ", ".join(f"{v:.17g}" for v in model.robot.design_vector()),
         "p_arg": "" if settings.specialize else "const double *p, ",
         "set_p": "" if settings.specialize else "  ws->arg[i++] = p;\n",
         "status_defines": "\n".join(status_defines(prefix)),
         "validity_defines": "\n".join(validity_defines(prefix)),
-        **_load_offsets(model),
+        **_load_offsets(model), **_state_fields(model),
     }
 
 
-def controller_header(model: ShapeModel, prefix: str, functions: dict[str, str], settings: CodegenSettings) -> str:
+def controller_header(model: ShapeModel, prefix: str, functions: dict[str, str], settings: CodegenSettings,
+                      embed_design: bool = False) -> str:
     """The header text for the library ``prefix``; ``functions``: role -> C symbol of every
-    function controllers get a workspace for."""
+    function controllers get a workspace for; ``embed_design``: write the model's design vector
+    as ``<prefix>_design`` (``design_block``: an export does, the cached header does not)."""
     fields = _fields(model, prefix, settings)
+    fields["design_block"] = design_block(model, prefix, settings, embed_design)
     inits = [template("workspace_init.h").substitute(fields, role=role, function=symbol)
              for role, symbol in functions.items()]
     calls = [template(f"{role}.h").substitute(fields) for role in functions if has_block(role)]

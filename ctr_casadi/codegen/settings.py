@@ -1,7 +1,7 @@
 """How a library is generated and built: ``CodegenSettings`` (iteration, fallbacks, which
 Functions, compiler), the environment variables that override the compiler and its flags
 (``resolve_cflags``, ``find_compiler``: shared with ``functions.FunctionBuildSettings``), and the
-default build folder.
+default build folder (the user's cache folder, ``default_build_dir``).
 
 Every field carries its rule (``ctr_casadi.description.validation.setting``), so a bad value
 fails here, naming the field, before any graph is built or any compiler runs. The settings are
@@ -24,6 +24,8 @@ CFLAGS_ENV = "CTR_CASADI_CFLAGS"
 CC_ENV = "CTR_CASADI_CC"
 #: Environment variable that overrides the default build folder.
 BUILD_DIR_ENV = "CTR_CASADI_BUILD_DIR"
+#: The XDG variable of the user's cache folder (``default_build_dir``).
+XDG_CACHE_ENV = "XDG_CACHE_HOME"
 DEFAULT_CFLAGS = ("-O3", "-fPIC", "-shared")
 
 
@@ -145,7 +147,14 @@ def find_compiler(preferred: str | None = None) -> str | None:
 
 
 def default_build_dir() -> Path:
-    """``$CTR_CASADI_BUILD_DIR`` if set, else ``ctr_casadi_build/`` in the working directory
-    (git-ignored in this repository)."""
+    """``$CTR_CASADI_BUILD_DIR`` if set, else the user's cache folder by the XDG rule:
+    ``$XDG_CACHE_HOME/ctr_casadi`` if that variable holds an absolute path (the XDG Base
+    Directory spec ignores a relative one), else ``~/.cache/ctr_casadi``. One cache per user,
+    whatever the working directory, so every process and checkout finds the libraries built
+    before (a build is keyed by its hash: sharing it is safe)."""
     env = os.environ.get(BUILD_DIR_ENV)
-    return Path(env) if env else Path.cwd() / "ctr_casadi_build"
+    if env:
+        return Path(env)
+    xdg = os.environ.get(XDG_CACHE_ENV)
+    base = Path(xdg) if xdg and Path(xdg).is_absolute() else Path.home() / ".cache"
+    return base / "ctr_casadi"

@@ -95,7 +95,7 @@ class Loads:
         for k, (s, _) in enumerate(self.point_forces):
             if not 0.0 <= s <= exposed:
                 raise ValueError(
-                    f"point_forces[{k}] is at s = {s} m, outside the exposed robot [0, {exposed}] m"
+                    f"point_forces[{k}] is at s = {s:.6g} m, outside the exposed robot [0, {exposed:.6g}] m"
                 )
 
     def scaled(self, factor: float) -> "Loads":

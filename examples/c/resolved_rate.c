@@ -11,8 +11,10 @@
  * halved and retried (reported); the controller never clamps silently and stops with an error if
  * halving does not help.
  *
- * Usage: resolved_rate TX TY TZ [alpha1 alpha2 alpha3 beta1 beta2 beta3]   (m, rad)
- * Exit code: 0 target reached within TOLERANCE, 1 not reached, 2 solve/actuation failure.
+ * Usage: resolved_rate TX TY TZ [alpha1 alpha2 alpha3 beta1 beta2 beta3]
+ *   TX TY TZ: the target tip position in m (base frame); alpha in rad, beta in m. A target
+ *   farther than MAX_TARGET (1 m) from the base is refused as a unit mistake (mm given for m).
+ * Exit code: 0 target reached within TOLERANCE, 1 not reached, 2 bad input or solve/actuation failure.
  */
 #include <math.h>
 #include <stdio.h>
@@ -28,6 +30,7 @@
 #define LAMBDA 1e-3       /* damping of the least squares */
 #define MAX_STEPS 200
 #define MAX_HALVINGS 12
+#define MAX_TARGET 1.0    /* farthest target accepted [m]: the Table 2 robot is 0.265 m long */
 
 #if CTR_ROBOT_SPECIALIZED
 #define SOLVE(ws, q, w, zg, z, p, R, r, c, st) ctr_robot_solve_step(ws, q, w, zg, z, p, R, r, c, st, NULL)
@@ -97,11 +100,18 @@ static void actuation_rules(double a[N_RULES][NQ], double b[N_RULES]) {
 
 int main(int argc, char **argv) {
   if (argc != 4 && argc != 10) {
-    fprintf(stderr, "usage: %s TX TY TZ [alpha1 alpha2 alpha3 beta1 beta2 beta3]\n", argv[0]);
+    fprintf(stderr, "usage: %s TX TY TZ [alpha1 alpha2 alpha3 beta1 beta2 beta3]  (target in m, alpha in rad, "
+            "beta in m)\n", argv[0]);
     return 2;
   }
   double target[3], q[NQ] = {0.0, 0.4, 0.8, 0.12, 0.07, 0.06};
   for (int k = 0; k < 3; ++k) target[k] = atof(argv[1 + k]);
+  double distance = sqrt(target[0] * target[0] + target[1] * target[1] + target[2] * target[2]);
+  if (!(distance <= MAX_TARGET)) {
+    fprintf(stderr, "target (%g, %g, %g) is %g m from the base: TX TY TZ are in m, not mm (at most %g m)\n",
+            target[0], target[1], target[2], distance, MAX_TARGET);
+    return 2;
+  }
   if (argc == 10) for (int k = 0; k < NQ; ++k) q[k] = atof(argv[4 + k]);
   if (check_actuation(q, 1)) { fprintf(stderr, "initial actuation is invalid\n"); return 2; }
 

@@ -164,6 +164,9 @@ def main(argv=None) -> dict:
     table = summary_rows(rows)
     if rows:
         write_table(rows, args.output / "configurations")
+        partial = args.output / "configurations.partial.csv"
+        if args.summarize is None and partial.exists():
+            partial.unlink()  # configurations.csv now holds every row the partial file kept
         write_table(table, args.output / "cold_starts", title="Cold starts: converged-and-stable, agreement, failures")
     walks = [] if args.no_walks or args.summarize is not None else walk_rows(args)
     if walks:
@@ -172,6 +175,13 @@ def main(argv=None) -> dict:
                "counts_per_robot": counts, "cosserat_steps": args.cosserat_steps, "fine_steps": args.fine_steps,
                "table": table, "walks": walks}
     write_summary(args.output, summary, default=float)
+    for row in table:  # the headline: converged-and-stable cold starts per robot and model
+        print(f"{row['robot']} {row['model']}: {row['configurations']} configurations, converged and stable "
+              f"{row['python_ok_percent']:.1f} % (Python), {row['c_ok_percent']:.1f} % (C), "
+              f"max tip Python-C {row['max_tip_python_c_m']:.2g} m")
+    for walk in walks:
+        print(f"walk {walk['robot']} {walk['model']}: {walk['converged_steps']}/{walk['steps']} steps converged, "
+              f"{walk['snap_steps']} snaps, {walk['silent_branch_switches']} silent branch switches")
     return summary
 
 

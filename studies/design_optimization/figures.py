@@ -12,8 +12,7 @@ import rerun as rr
 
 from ctr_casadi.apps.figures import new_figure, save_figure, set_equal_3d
 from ctr_casadi.apps.rerun_logging import RerunLogger, RerunSink
-
-from .corridor import Corridor
+from ctr_casadi.design.corridor import Corridor
 
 
 def _draw_robots(ax, rows, color, label):
@@ -34,7 +33,7 @@ def plot_shapes(problem, rows_fixed: list[dict], rows_free: list[dict], path) ->
         ax.scatter(targets[:, 0], targets[:, 1], targets[:, 2], color="red", marker="x", s=40, label="targets")
         set_equal_3d(ax, np.vstack([1e3 * r["_pcs"].backbone for r in rows] + [targets]))
         ax.set_xlabel("x [mm]")
-        ax.set_ylabel("y [mm]")
+        ax.set_ylabel("y [mm]", labelpad=12)  # clear of the tick labels ("-20" ran into it)
         ax.set_zlabel("z [mm]")
         ax.set_title(title, fontsize=9)
         ax.legend(fontsize=7)

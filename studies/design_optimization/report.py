@@ -1,54 +1,16 @@
-"""What the design study reports: the independent verification of every optimized target (cold
-PCS solve, Cosserat solve from it, corridor at the model's nodes), the rows of the IPOPT, design
-and scale tables, and the plain-JSON summary.
+"""What the design study reports: the rows of the IPOPT, design and scale tables, and the
+plain-JSON summary. The verification of every optimized target (cold PCS and Cosserat solves,
+corridor at the model's nodes) is the package's ``ctr_casadi.design.verification.verify``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ctr_casadi.design.verification import verify  # noqa: F401 (the study's verification)
+
 #: Verified PCS tip error that counts as "reached" [m].
 REACH_TOLERANCE = 1e-4
-
-
-def verify(problem, result: dict, cosserat: cc.CosseratModel | None, progress=None) -> list[dict]:
-    """Independent cold PCS solves (and Cosserat solves from the PCS unknowns) at the NLP's
-    actuations and design."""
-    settings = problem.settings
-    robot = problem.robot_of(result["design"])
-    rows = []
-    for k, target in enumerate(settings.targets()):
-        actuation = problem.actuation_of(result["actuation_variables"][k])
-        pcs = problem.model.solve(actuation, problem.loads, robot=robot)
-        row = {
-            "target": k, "x_mm": 1e3 * target[0], "y_mm": 1e3 * target[1], "z_mm": 1e3 * target[2],
-            "nlp_tip_error_mm": 1e3 * result["tip_errors_m"][k],
-            "pcs_converged": pcs.converged,
-            "pcs_tip_error_mm": 1e3 * float(np.linalg.norm(pcs.tip_position - target)),
-            "pcs_vs_nlp_mm": 1e3 * float(np.linalg.norm(pcs.tip_position - result["tips"][k])),
-            "stability_margin": result["stability_margins"][k],
-            "stability_row": k in result.get("stability_targets", []),
-            "alpha_deg": " ".join(f"{np.degrees(a):.1f}" for a in actuation.alpha),
-            "beta_mm": " ".join(f"{1e3 * b:.2f}" for b in actuation.beta),
-            "_pcs": pcs,
-        }
-        if settings.corridor is not None:
-            nodes = pcs.corners[1:]  # the model's nodes: where the NLP constrains the backbone
-            row["corridor_inside_all_nodes"] = bool(np.all(settings.corridor.inside(nodes)))
-            row["corridor_min_clearance_mm"] = 1e3 * float(np.min(settings.corridor.wall_distance(nodes)))
-            # the exact arcs between the nodes are not constrained: their clearance, reported
-            row["corridor_min_clearance_between_nodes_mm"] = 1e3 * float(np.min(settings.corridor.wall_distance(pcs.backbone[1:])))
-        if cosserat is not None:
-            exact = cosserat.solve(actuation, problem.loads, guess=pcs.unknowns[: cosserat.n_unknowns], robot=robot)
-            gap = float(np.linalg.norm(exact.tip_position - pcs.tip_position))
-            row.update({"cosserat_converged": exact.converged,
-                        "cosserat_tip_error_mm": 1e3 * float(np.linalg.norm(exact.tip_position - target)),
-                        "cosserat_pcs_gap_mm": 1e3 * gap,
-                        "cosserat_pcs_gap_percent": 100.0 * gap / exact.arc_length[-1], "_cosserat": exact})
-        rows.append(row)
-        if progress is not None:
-            progress()
-    return rows
 
 
 def ipopt_row(label: str, result: dict, rows: list[dict]) -> dict:

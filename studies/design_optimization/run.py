@@ -1,6 +1,6 @@
 """Tube design optimization with IPOPT: precurvatures and curved lengths of a three-tube robot
 (diameters and moduli of the paper's Table 2) so that it reaches a set of targets under a tip load.
-The problem is described in ``problem.py``, the NLP in ``nlp.py``, its kernels in ``kernels.py``.
+The problem, the NLP and its kernels are the package's (``ctr_casadi/design/``; docs/design.md).
 
     python -m studies.design_optimization.run [--quick] [--output DIR] [--targets N]
         [--target-set ring|random] [--threads T] [--hessian exact|limited-memory]
@@ -25,20 +25,18 @@ from dataclasses import replace
 
 import numpy as np
 
-import ctr_casadi as cc
 from ctr_casadi.codegen.functions import BACKENDS, FunctionBuildSettings
+from ctr_casadi.design.corridor import Corridor
+from ctr_casadi.design.stopping import STOPPING_RULE
+from ctr_casadi.design.verification import cosserat_model
 from studies.common import Progress, environment_note, parse_arguments, write_table
 
 from . import figures
-from .corridor import Corridor
 from .problem import DesignProblem
 from .report import build_summary, clean, design_rows, ipopt_row, scale_row, verify
 from .settings import HESSIANS, MU_STRATEGIES, DesignSettings
-from .stopping import STOPPING_RULE
 
 NAME = "design_optimization"
-#: RK4 steps per segment of the verifying Cosserat model (12 meet 1 um on the benchmark set).
-COSSERAT_STEPS = 16
 
 
 def _arguments(parser) -> None:
@@ -123,7 +121,7 @@ def run_default(args, settings, fixed_max_iter) -> dict:
     result_free = problem.optimize(design_start(args, problem), actuation_start, unknowns_start, free_design=True,
                                    label="IPOPT, design free")
     phases.step("done: NLP, design free")
-    cosserat = cc.CosseratModel(problem.base_robot, steps_per_segment=COSSERAT_STEPS, point_force_slots=0)
+    cosserat = cosserat_model(problem)  # cold solves, settings.cosserat_steps RK4 steps per segment
     (rows_fixed, rows_free), verification_time = _verify_all(problem, [result_fixed, result_free], cosserat)
     phases.step("done: verification")
     t0 = time.perf_counter()
@@ -166,7 +164,7 @@ def run_corridor(args, settings) -> dict:
     result = problem.optimize(problem.table2_design, actuation_start, unknowns_start, free_design=True,
                               label="IPOPT, corridor")
     phases.step("done: NLP, design free")
-    cosserat = cc.CosseratModel(problem.base_robot, steps_per_segment=COSSERAT_STEPS, point_force_slots=0)
+    cosserat = cosserat_model(problem)  # cold solves, settings.cosserat_steps RK4 steps per segment
     start = {**result, "design": problem.table2_design, "actuation_variables": actuation_start,
              "tips": 0 * result["tips"], "tip_errors_m": 0 * result["tip_errors_m"],
              "stability_margins": 0 * result["stability_margins"]}
@@ -241,6 +239,10 @@ def main(argv=None) -> dict:
     summary = clean(summary)
     (args.output / name).write_text(json.dumps(summary, indent=2))
     print(f"wrote {args.output / name}; every output of this run is in {args.output}")
+    errors = summary.get("verified_pcs_errors_mm")
+    if errors:  # the headline: how close the verified robots come to the targets
+        print(f"{summary.get('case', 'scale')}: verified PCS tip errors max {max(errors):.3g} mm over {len(errors)} "
+              f"targets, {sum(summary.get('verified_pcs_converged', []))} converged; study {summary['study_time_s']:.3g} s")
     return summary
 
 

@@ -63,6 +63,12 @@ def main(argv=None) -> dict:
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": len(configurations),
                "stride": stride, "non_converged_rows": sum(1 for r in all_rows if not r["converged"]), "summary": summary_rows}
     write_summary(args.output, summary, default=str)
+    for figure in ("fig11_free", "fig12_10g"):  # the headline: the most accurate model of each case
+        rows = [entry for entry in summary_rows if entry["case"] == figure]
+        best = min(rows, key=lambda entry: entry["mean_je_percent"])
+        print(f"{figure}: best {best['model']} (mean J_e {best['mean_je_percent']:.3g} %, max {best['max_je_percent']:.3g} %, "
+              f"median {best.get('median_solve_time_ms', float('nan')):.3g} ms); {len(configurations)} configurations, "
+              f"{summary['non_converged_rows']} non-converged rows in all")
     return summary
 
 

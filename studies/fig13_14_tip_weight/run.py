@@ -96,6 +96,13 @@ def main(argv=None) -> dict:
                "reference_failures": {str(k): v for k, v in reference_failures.items()}, "summary": summary_rows,
                "shapes": shape_rows}
     write_summary(args.output, summary, default=str)
+    for label in models:  # the headline: J_e at the heaviest tip weight, and the failures
+        heaviest = [e for e in summary_rows if e["model"] == label and e["tip_weight_g"] == max(weights)]
+        worst = f"max J_e {heaviest[0]['max_je_percent']:.3g} %, mean {heaviest[0]['mean_je_percent']:.3g} %" \
+            if heaviest else "no converged solve"
+        print(f"{label} at {max(weights):g} g: {worst}")
+    print(f"{len(configurations)} configurations per weight; reference failures {sum(reference_failures.values())}, "
+          f"PCS failures {sum(e['not_converged'] for e in summary_rows)}")
     return summary
 
 

@@ -59,6 +59,10 @@ def main(argv=None) -> dict:
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": count,
                "non_converged_rows": failed, "summary": summary_rows}
     write_summary(args.output, summary, default=str)
+    for entry in summary_rows:  # the headline: each model's worst and mean J_e per load case
+        print(f"{entry['load_case']:<17} {entry['model']:<26} J_e max {entry['max_je_percent']:.3g} %, "
+              f"mean {entry['mean_je_percent']:.3g} % ({entry['count']} converged)")
+    print(f"{count} configurations, {failed} non-converged rows")
     return summary
 
 

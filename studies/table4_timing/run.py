@@ -74,6 +74,9 @@ def main(argv=None) -> dict:
     summary = {"quick": bool(args.quick), "environment": environment_note(), "configurations": count,
                "codegen": use_codegen, "rows": rows}
     write_summary(args.output, summary, default=float)
+    for row in rows:  # the headline: mean cold solve time per model and load case
+        print(f"{row['load_case']:<17} {row['model']:<58} mean {1e3 * row['mean_time_s']:.3g} ms, "
+              f"{row['converged']}/{row['configurations']} converged")
     return summary
 
 

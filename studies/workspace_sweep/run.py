@@ -248,12 +248,15 @@ def main(argv=None) -> dict:
         info["check"] = check_one_by_one(solver, Q, result, check, args.seed, args.tip_load, reference)
     good = result.tip_position[result.converged]
     np.save(args.output / "workspace_tips.npy", good)
+    print(f"wrote {args.output / 'workspace_tips.npy'}")
     robot = cc.presets.table2()
     insertion = (robot.tubes[0].length - Q[:, robot.n_tubes])[result.converged]
     plot_workspace(good, insertion, args.output / "workspace.png")
+    print(f"wrote {args.output / 'workspace.png'}")
     model = solver if isinstance(solver, PCSModel) else solver.model
     example = model.solve(cc.Actuation.from_q(Q[0]), workspace_loads(args.tip_load))
     log_rerun(good, args.output / "workspace.rrd", example)
+    print(f"wrote {args.output / 'workspace.rrd'}")
     workspace_row = workspace_summary(result, info, sampling_time, args.tip_load)
     load_note = f"tip load {args.tip_load:g} N" if args.tip_load else "unloaded"
     write_table([workspace_row], args.output / "workspace", title=f"Workspace of the Table 2 robot ({load_note})")
@@ -280,6 +283,10 @@ def main(argv=None) -> dict:
     summary["sweep_best_design"] = best["design"].tolist()
     summary["sweep_results"] = [{k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in r.items()} for r in local]
     (args.output / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"wrote {args.output / 'summary.json'}; all outputs of this run are in {args.output.resolve()}")
+    print(f"workspace: {workspace_row['converged']}/{workspace_row['configurations']} converged "
+          f"({workspace_row['converged_percent']:.2f} %), {workspace_row['configurations_per_s']:.4g} configurations/s; "
+          f"design sweep: best objective {best['objective']:.6g} of {len(local)} starts in {local_time:.3g} s")
     return summary
 
 

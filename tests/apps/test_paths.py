@@ -10,6 +10,7 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.apps.paths import path_lengths
+from ctr_casadi.description.robot import ImplausibleValueWarning
 from ctr_casadi.description.presets import table6_path
 
 from ..conftest import SAME_ROOT
@@ -171,3 +172,53 @@ def test_symmetric_fork_is_not_reported_converged(fy):
     assert not solution.converged and solution.stable is False
     assert model.stability(solution)[1] == -model.reference_det_sign
     assert solution.stability_margin > 0 and "unstable" in solution.reason
+
+
+# --- the steps of a path: arrays, validation before any solve, unit warnings -------------------
+@pytest.fixture(scope="module")
+def table5_pcc(table5):
+    return cc.PCCModel(table5)
+
+
+def test_an_array_of_rows_is_the_same_path_as_a_list_of_actuations(table5_pcc):
+    path = table6_path(1, stride=30)
+    from_list = cc.follow_path(table5_pcc, path)
+    from_array = cc.follow_path(table5_pcc, np.array([a.q for a in path]))
+    assert len(from_array) == len(path) and from_array.converged
+    np.testing.assert_array_equal(from_array.actuations, from_list.actuations)
+    np.testing.assert_array_equal(from_array.tip_positions, from_list.tip_positions)
+
+
+def _counting(model, monkeypatch) -> list:
+    calls = []
+    real = model.solve
+    monkeypatch.setattr(model, "solve", lambda *args, **kwargs: calls.append(1) or real(*args, **kwargs))
+    return calls
+
+
+def test_every_step_is_checked_before_the_first_solve_and_named(table5_pcc, monkeypatch):
+    calls = _counting(table5_pcc, monkeypatch)
+    path = table6_path(1, stride=30)
+    bad = list(path[:6]) + [cc.Actuation((0, 0), (0.1, 0.115))] + list(path[6:])
+    with pytest.raises(ValueError, match=r"^actuations\[6\]: beta must be non-increasing"):
+        cc.follow_path(table5_pcc, bad)
+    rows = np.array([a.q for a in bad])
+    with pytest.raises(ValueError, match=r"^actuations\[6\]: beta must be non-increasing"):
+        cc.follow_path(table5_pcc, rows)
+    with pytest.raises(ValueError, match=r"^actuations\[0\]: loads: point_forces\[0\] is at s = 0.5 m, outside "
+                                         r"the exposed robot \[0, 0.095\] m"):
+        cc.follow_path(table5_pcc, path, cc.Loads(point_forces=[(0.5, (0, 0, 1))]))
+    with pytest.raises(ValueError, match=r"actuations must be a \(K, 4\) array"):
+        cc.follow_path(table5_pcc, rows[:, :3])
+    assert calls == []
+
+
+def test_an_array_in_degrees_warns_once_naming_the_first_row(table5_pcc):
+    rows = np.array([a.q for a in table6_path(1, stride=60)])
+    rows[1:, 0] = np.degrees(rows[1:, 0]) + 30.0  # every row after the first in degrees
+    with pytest.warns(ImplausibleValueWarning) as caught:
+        result = cc.follow_path(table5_pcc, rows)
+    messages = [str(w.message) for w in caught if "alpha is in rad" in str(w.message)]
+    assert len(messages) == 1 and messages[0].startswith("actuations[1]: alpha is in rad")
+    assert f"(and {len(rows) - 2} more rows)" in messages[0]
+    assert len(result) == len(rows)  # valid, so followed as given

@@ -24,6 +24,7 @@ def test_quick_run(tmp_path):
     summary = run.main(["--quick", "--output", str(out), "--no-progress"])
     for name in ("configurations.csv", "cold_starts.md", "walks.csv", "summary.json"):
         assert (out / name).exists(), name
+    assert not (out / "configurations.partial.csv").exists()  # removed once configurations.csv is written
     rows = read_csv(out / "configurations.csv")
     assert {(r["robot"], r["model"]) for r in rows} == {(r, m) for r in ("table2", "table5") for m in ("pcs", "cosserat")}
     assert {r["load_case"] for r in rows} == set(LOAD_CASES)

@@ -4,10 +4,11 @@ gradient, constraint Jacobian and Hessian of the Lagrangian assembled by hand fr
 kernels (CasADi cannot differentiate through a compiled kernel; the assembly also keeps the
 block structure exact), and runs IPOPT on it (``solve``).
 
-    x = [d / design_scale (6), y_1, ..., y_K]          y_k = [a_k (6), z_k (n + 3)]
-    p = [targets (3 K) | w | d_ref (6) | a_ref (6 K) | each kernel group's parameters c]
-    g = [rows of target 1 | ... | rows of target K]    (each: its group's kernel rows
-                                                        [+ tip - target for "reach"])
+    x = [d / design_scale (n_d), y_1, ..., y_K]        y_k = [a_k (2 n), z_k (n_z)]
+    p = [targets (3 K) | w | d_ref (n_d) | a_ref (2 n K) | each kernel group's parameters c]
+    g = [rows of target 1 | ... | rows of target K | design rows]
+        (each target: its group's kernel rows [+ tip - target for "reach"]; the design rows of
+        ``parameters.DesignSpace.rows``, >= 0, are a small expression of d built here)
 
 Targets are in groups by kernel variant: the base variant, and the stability variant for the
 targets that carry a stability row in a second solve. ``objective="least-squares"`` (default):
@@ -22,13 +23,12 @@ import time
 import casadi as ca
 import numpy as np
 
+from . import actuation
 from .kernels import OBJECTIVE_SCALE
 from .settings import OBJECTIVES
 from .stopping import StopRule, iteration_bar
 
-#: Scale of the actuation regularization: 1 rad for the alphas, 10 mm for the beta variables.
-ACTUATION_SCALE = np.array([1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
-ROW_KINDS = ("residual", "rotation", "corridor", "stability", "tip")
+ROW_KINDS = ("residual", "rotation", "ordering", "corridor", "stability", "tip")
 
 
 class DesignNLP:
@@ -40,8 +40,9 @@ class DesignNLP:
             raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
         self.problem, self.objective = problem, objective
         self.reach = objective == "reach"
-        self.targets = problem.settings.targets()
+        self.targets = problem.targets
         self.K = len(self.targets)
+        self.n_a = actuation.size(problem.n_tubes)
         self.stability_targets = tuple(sorted(stability_targets))
         description, _ = problem.kernels(problem.variant(False))
         self.n_y, self.n_d, self.n_w = description.n_y, description.n_d, description.n_w
@@ -49,8 +50,7 @@ class DesignNLP:
         self._parameter_layout()
         self._row_layout()
         self.parameter_values = self._parameters(stability_vectors or {})
-        self.design_scale = (np.asarray(problem.table2_design, dtype=float) if problem.settings.scale_design
-                             else np.ones(self.n_d))
+        self.design_scale = problem.space.reference_scale() if problem.settings.scale_design else np.ones(self.n_d)
         self._assemble()
 
     # --- layout --------------------------------------------------------------------------
@@ -62,8 +62,8 @@ class DesignNLP:
         groups = [(problem.variant(False), stable), (problem.variant(True), list(self.stability_targets))]
         self.p_slices = {"targets": slice(0, 3 * K), "w": slice(3 * K, 3 * K + nw),
                          "d_ref": slice(3 * K + nw, 3 * K + nw + nd),
-                         "a_ref": slice(3 * K + nw + nd, 3 * K + nw + nd + 6 * K)}
-        n_p = 3 * K + nw + nd + 6 * K
+                         "a_ref": slice(3 * K + nw + nd, 3 * K + nw + nd + self.n_a * K)}
+        n_p = 3 * K + nw + nd + self.n_a * K
         self.group_info = []
         for variant, targets in groups:
             if not targets:
@@ -81,19 +81,22 @@ class DesignNLP:
             for k in targets:
                 size[k] = description.n_g + (3 if self.reach else 0)
         offsets = np.concatenate([[0], np.cumsum([size[k] for k in range(self.K)])]).astype(int)
+        _, self.design_row_names = self.problem.space.rows(np.zeros(self.n_d))
+        self.design_rows = np.arange(offsets[-1], offsets[-1] + len(self.design_row_names), dtype=int)
         for _, targets, description, _, _ in self.group_info:
             for k in targets:
                 for kind, (a, b) in description.rows.items():
                     kinds[kind] += range(offsets[k] + a, offsets[k] + b)
                 if self.reach:
                     kinds["tip"] += range(offsets[k] + description.n_g, offsets[k] + description.n_g + 3)
-        self.row_sizes, self.row_offsets, self.n_g = size, offsets, int(offsets[-1])
-        self.residual_rows, self.rotation_rows, self.corridor_rows, self.stability_rows, self.tip_rows = (
+        self.row_sizes, self.row_offsets, self.n_g = size, offsets, int(offsets[-1]) + self.design_rows.size
+        (self.residual_rows, self.rotation_rows, self.ordering_rows, self.corridor_rows, self.stability_rows,
+         self.tip_rows) = (
             np.array(kinds[kind], dtype=int) for kind in ROW_KINDS)
 
     def _parameters(self, stability_vectors: dict) -> np.ndarray:
         problem = self.problem
-        parts = [self.targets.T.ravel(order="F"), problem.w, problem.table2_design, np.zeros(6 * self.K)]
+        parts = [self.targets.T.ravel(order="F"), problem.w, problem.space.start, np.zeros(self.n_a * self.K)]
         for variant, targets, _, _, _ in self.group_info:
             for k in targets:
                 u, v = stability_vectors.get(k, (None, None))
@@ -142,64 +145,77 @@ class DesignNLP:
 
     def _assemble(self) -> None:
         """The nlpsol dict and the hand-assembled derivative Functions (module docstring)."""
-        s, K, ny, nd = self.problem.settings, self.K, self.n_y, self.n_d
+        s, K, ny, nd, na = self.problem.settings, self.K, self.n_y, self.n_d, self.n_a
         x, p = ca.MX.sym("x", self.n_x), ca.MX.sym("p", self.n_p)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
-        scale = self.design_scale
-        d = ca.DM(scale) * x[:nd]
+        d = ca.DM(self.design_scale) * x[:nd]
         Y = ca.reshape(x[nd:], ny, K)
         T = ca.reshape(p[self.p_slices["targets"]], 3, K)
         parts = {"g": {}, "tip": {}, "jac": {}, "grad_y": {}, "hess": {}, "objective": [], "grad_d": 0, "h_dd": 0}
         for group in self.group_info:
             self._group_parts(group, Y, T, p, d, p[self.p_slices["w"]], lam_f, lam_g, parts)
-        g = ca.vertcat(*[parts["g"][k] for k in range(K)])
+        design_rows, design_jac, design_hess = self._design_row_functions()
+        g = ca.vertcat(*[parts["g"][k] for k in range(K)], design_rows(x[:nd]))
         tips = ca.horzcat(*[parts["tip"][k] for k in range(K)])
         regularization, reg_grad_d, a_weight = self._regularization(d, Y, p)
-        A_ref = ca.reshape(p[self.p_slices["a_ref"]], 6, K)
-        a_grad = 2 * a_weight * (Y[:6, :] - A_ref)
+        A_ref = ca.reshape(p[self.p_slices["a_ref"]], na, K)
+        a_grad = 2 * a_weight * (Y[:na, :] - A_ref)
         if self.reach:
             f = f_from_parts = regularization
         else:
             f = OBJECTIVE_SCALE * ca.sumsqr(tips - T) + regularization
             f_from_parts = sum(parts["objective"]) + regularization
         grad = ca.vertcat(parts["grad_d"] + reg_grad_d,
-                          *[parts["grad_y"][k] + ca.vertcat(a_grad[:, k], ca.MX(ny - 6, 1)) for k in range(K)])
+                          *[parts["grad_y"][k] + ca.vertcat(a_grad[:, k], ca.MX(ny - na, 1)) for k in range(K)])
         jac = ca.vertcat(*[ca.horzcat(parts["jac"][k][1], ca.MX(self.row_sizes[k], ny * k), parts["jac"][k][0],
-                                      ca.MX(self.row_sizes[k], ny * (K - k - 1))) for k in range(K)])
+                                      ca.MX(self.row_sizes[k], ny * (K - k - 1))) for k in range(K)],
+                         ca.horzcat(design_jac(x[:nd]), ca.MX(self.design_rows.size, ny * K)))
         self.functions = {"tips": ca.Function("design_tips", [x, p], [tips, g], ["x", "p"], ["tips", "g"])}
         options = {"grad_f": ca.Function("design_grad_f", [x, p], [f_from_parts, grad], ["x", "p"], ["f", "grad_f_x"]),
                    "jac_g": ca.Function("design_jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])}
         if s.hessian == "exact":
+            parts["h_dd"] += design_hess(x[:nd], lam_g[self.design_rows.tolist()] if self.design_rows.size else ca.MX(0, 1))
             hessian = self._hessian(parts, p, lam_f, a_weight)
             options["hess_lag"] = ca.Function("design_hess_lag", [x, p, lam_f, lam_g], [hessian],
                                               ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         self.nlp_dict = {"x": x, "p": p, "f": f, "g": g}
         self.derivative_options = options
 
-    def _regularization(self, d, Y, p):
-        """(regularization, its gradient in the design variables, actuation weights 6 x K).
+    def _design_row_functions(self):
+        """(rows, their Jacobian, lam^T Hessian) of the design rows in the NLP's design variables."""
+        nd, m = self.n_d, self.design_rows.size
+        dv, lam = ca.MX.sym("dv", nd), ca.MX.sym("lam", m)
+        rows, _ = self.problem.space.rows(ca.DM(self.design_scale) * dv)
+        hess = ca.hessian(ca.dot(lam, rows), dv)[0] if m else ca.MX(nd, nd)
+        return (ca.Function("design_rows", [dv], [rows]), ca.Function("design_rows_jac", [dv], [ca.jacobian(rows, dv)]),
+                ca.Function("design_rows_hess", [dv, lam], [ca.densify(hess)]))
 
-        w_d |(d - d_ref) / d_ref|^2 keeps the design near the reference; w_a |(a_k - a_ref_k) /
-        ACTUATION_SCALE|^2 picks one of the actuations that reach a target equally well (6
-        actuations for 3 tip coordinates: a 3-D set of them), where the objective is flat."""
-        s = self.problem.settings
+    def _regularization(self, d, Y, p):
+        """(regularization, its gradient in the design variables, actuation weights 2 n x K).
+
+        w_d |(d - d_ref) / r|^2 (r = ``DesignSpace.reference_scale``) keeps the design near the
+        reference; w_a |(a_k - a_ref_k) / (1 rad, 10 mm)|^2 picks one of the actuations that reach
+        a target equally well (2 n actuations for 3 tip coordinates), where the objective is flat."""
+        s, na = self.problem.settings, self.n_a
         d_ref = p[self.p_slices["d_ref"]]
-        A_ref = ca.reshape(p[self.p_slices["a_ref"]], 6, self.K)
-        a_weight = ca.repmat(ca.DM(s.actuation_regularization / ACTUATION_SCALE**2), 1, self.K)
-        regularization = s.regularization_weight * ca.sumsqr((d - d_ref) / d_ref)
-        regularization += ca.sum1(ca.sum2(a_weight * (Y[:6, :] - A_ref) ** 2))
-        grad_d = 2 * s.regularization_weight * (d - d_ref) / d_ref**2 * self.design_scale
+        r = ca.DM(self.problem.space.reference_scale())
+        A_ref = ca.reshape(p[self.p_slices["a_ref"]], na, self.K)
+        scale = actuation.regularization_scale(self.problem.n_tubes)
+        a_weight = ca.repmat(ca.DM(s.actuation_regularization / scale**2), 1, self.K)
+        regularization = s.regularization_weight * ca.sumsqr((d - d_ref) / r)
+        regularization += ca.sum1(ca.sum2(a_weight * (Y[:na, :] - A_ref) ** 2))
+        grad_d = 2 * s.regularization_weight * (d - d_ref) / r**2 * self.design_scale
         return regularization, grad_d, a_weight
 
     def _hessian(self, parts: dict, p, lam_f, a_weight):
-        """Upper triangle of the Hessian of the Lagrangian: the design block (kernel sums and the
-        regularization), the design-target blocks and one block per target."""
-        K, ny, nd, s = self.K, self.n_y, self.n_d, self.problem.settings
-        d_ref = p[self.p_slices["d_ref"]]
-        reg_hess = ca.diag(2 * s.regularization_weight * lam_f * self.design_scale**2 / d_ref**2)
+        """Upper triangle of the Hessian of the Lagrangian: the design block (kernel sums, design
+        rows and the regularization), the design-target blocks and one block per target."""
+        K, ny, nd, na, s = self.K, self.n_y, self.n_d, self.n_a, self.problem.settings
+        r = self.problem.space.reference_scale()
+        reg_hess = ca.diag(2 * s.regularization_weight * lam_f * ca.DM(self.design_scale**2 / r**2))
         blocks = [ca.horzcat(ca.triu(parts["h_dd"] + reg_hess), *[parts["hess"][k][1].T for k in range(K)])]
         for k in range(K):
-            hyy = parts["hess"][k][0] + ca.diagcat(ca.diag(2 * lam_f * a_weight[:, k]), ca.MX(ny - 6, ny - 6))
+            hyy = parts["hess"][k][0] + ca.diagcat(ca.diag(2 * lam_f * a_weight[:, k]), ca.MX(ny - na, ny - na))
             blocks.append(ca.horzcat(ca.MX(ny, nd + ny * k), ca.triu(hyy), ca.MX(ny, ny * (K - k - 1))))
         return ca.vertcat(*blocks)
 
@@ -207,7 +223,7 @@ class DesignNLP:
     def bounds(self, design_start, free_design: bool):
         """(lbx, ubx, lbg, ubg); with the design fixed, its bounds are ``design_start``."""
         problem, s = self.problem, self.problem.settings
-        d_lower, d_upper = problem.design_bounds()
+        d_lower, d_upper = problem.space.lower, problem.space.upper
         if not free_design:
             d_lower = d_upper = np.asarray(design_start, dtype=float)
         a_lower, a_upper = problem.actuation_bounds()
@@ -218,6 +234,8 @@ class DesignNLP:
         ubx = np.concatenate([d_upper / self.design_scale, np.tile(y_upper, self.K)])
         lbg, ubg = np.zeros(self.n_g), np.zeros(self.n_g)
         lbg[self.rotation_rows], ubg[self.rotation_rows] = -s.max_relative_rotation, s.max_relative_rotation
+        ubg[self.ordering_rows] = np.inf
+        ubg[self.design_rows] = np.inf
         lbg[self.corridor_rows] = -np.inf
         lbg[self.stability_rows], ubg[self.stability_rows] = s.stability_floor, np.inf
         return lbx, ubx, lbg, ubg
@@ -227,18 +245,21 @@ class DesignNLP:
         return np.concatenate([np.asarray(design, dtype=float).ravel() / self.design_scale, Y.ravel(order="F")])
 
     def unpack(self, x):
-        """(design, actuation variables K x 6, unknowns K x (n + 3)) of an NLP point."""
+        """(design, actuation variables K x 2n, unknowns K x n_z) of an NLP point."""
         x = np.asarray(x, dtype=float).ravel()
         Y = x[self.n_d :].reshape(self.K, self.n_y)
-        return x[: self.n_d] * self.design_scale, Y[:, :6].copy(), Y[:, 6:].copy()
+        return x[: self.n_d] * self.design_scale, Y[:, : self.n_a].copy(), Y[:, self.n_a :].copy()
 
     def tips(self, x, parameters=None) -> np.ndarray:
         parameters = self.parameter_values if parameters is None else parameters
         return np.asarray(self.functions["tips"](x, parameters)[0]).T
 
     def extra_rows_ok(self, g) -> bool:
-        """The corridor and stability rows hold at the rows' values ``g``."""
+        """The ordering, design, corridor and stability rows hold at the rows' values ``g``."""
         floor = self.problem.settings.stability_floor
+        for rows in (self.ordering_rows, self.design_rows):
+            if rows.size and not np.all(g[rows] >= -1e-9):
+                return False
         corridor_ok = not self.corridor_rows.size or bool(np.all(g[self.corridor_rows] <= 1e-9))
         stability_ok = not self.stability_rows.size or bool(np.all(g[self.stability_rows] >= floor - 1e-9))
         return corridor_ok and stability_ok

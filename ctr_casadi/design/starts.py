@@ -1,6 +1,6 @@
-"""Starting points of the design NLP: random Table 2 actuations solved once (the generated C solve
-of ``ctr_casadi.codegen``, or ``model.solve`` in the VM), and for each target the converged,
-stable sample whose tip is closest (margins computed only for the samples looked at).
+"""Starting points of the design NLP: random actuations of the start robot solved once (the
+generated C solve of ``ctr_casadi.codegen``, or ``model.solve`` in the VM), and for each target
+the converged, stable sample whose tip is closest (margins computed only for the samples looked at).
 
 How many samples matters more than anything else measured at scale: the starts decide which
 design the NLP settles into (``DesignSettings.initial_samples``, README scale table).
@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ctr_casadi import codegen
-from ctr_casadi.apps.batch import solve_batch
+from .. import codegen
+from ..apps.batch import solve_batch
+from . import actuation
 
 
 def sample_solver(problem):
@@ -29,21 +30,20 @@ def sample_solver(problem):
 
 def sample_actuations(problem) -> np.ndarray:
     """``initial_samples`` random actuation variables (seeded), alpha_i in [-pi, pi] with
-    |alpha_i - alpha_j| <= the bound."""
-    s = problem.settings
+    |alpha_i - alpha_j| <= the bound, betas within the start robot's lengths."""
+    s, n = problem.settings, problem.n_tubes
     rng = np.random.default_rng(s.seed)
-    lower, upper = problem.actuation_bounds()
-    lower[:3], upper[:3] = -np.pi, np.pi  # every rotation once (the NLP may rotate further)
+    lower, upper = actuation.sampling_bounds([t.length for t in problem.robot.tubes], s)
     samples = []
     while len(samples) < s.initial_samples:
         v = rng.uniform(lower, upper)
-        if np.ptp(v[:3]) <= s.max_relative_rotation:
+        if np.ptp(v[:n]) <= s.max_relative_rotation:
             samples.append(v)
     return np.array(samples)
 
 
 def solve_samples(problem, samples, progress=None):
-    """(converged, unknowns, tips) of the samples with the Table 2 design under the load: solved
+    """(converged, unknowns, tips) of the samples with the start design under the load: solved
     unloaded, then loaded from the unloaded unknowns (one batch of generated C each; the same
     roots as the cold ``model.solve``, checked on 200 samples: max tip difference 4e-12 m), or by
     ``model.solve`` in the VM."""
@@ -84,7 +84,7 @@ def closest_stable(problem, samples, unknowns, tips, targets, chunk: int = 8) ->
         need = np.unique(np.concatenate(looked))
         need = need[np.isnan(margins[need])]
         if need.size:
-            margins[need] = problem.stability_margins(problem.table2_design, samples[need], unknowns[need])[0]
+            margins[need] = problem.stability_margins(problem.space.start, samples[need], unknowns[need])[0]
         for i, candidates in zip(pending, looked):
             stable = candidates[margins[candidates] > floor]
             if stable.size:
@@ -95,10 +95,10 @@ def closest_stable(problem, samples, unknowns, tips, targets, chunk: int = 8) ->
 
 
 def initial_guess(problem, progress=None):
-    """For each target: the converged, stable Table 2 sample whose tip is closest;
-    (actuation variables K x 6, unknowns K x (n + 3))."""
+    """For each target: the converged, stable sample of the start design whose tip is closest;
+    (actuation variables K x 2n, unknowns K x n_z)."""
     samples = sample_actuations(problem)
     converged, unknowns, tips = solve_samples(problem, samples, progress)
     keep = np.flatnonzero(converged)
-    chosen = keep[closest_stable(problem, samples[keep], unknowns[keep], tips[keep], problem.settings.targets())]
+    chosen = keep[closest_stable(problem, samples[keep], unknowns[keep], tips[keep], problem.targets)]
     return samples[chosen].copy(), unknowns[chosen].copy()

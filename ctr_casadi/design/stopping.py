@@ -25,7 +25,7 @@ STOPPING_RULE = (
     "IPOPT's iteration callback stops the solve (User_Requested_Stop) at the first iteration where "
     "(1) every target's NLP tip is within nlp_reach_tolerance of its target, (2) max |residual| <= "
     "residual_tolerance and |alpha_i - alpha_j| <= the bound (and the corridor rows hold), (3) the "
-    "design changed by at most settle_tolerance (relative, max over the 6 parameters) in each of the "
+    "design changed by at most settle_tolerance (relative, max over the design parameters) in each of the "
     "last settle_iterations iterations, and (4) an independent cold model.solve at every target's "
     "actuation with the current design lands within reach_tolerance of its target (and inside the "
     "corridor at every node). Fixed design: (3)-(4) become 'no tip moved more than settle_tip_motion "

@@ -1,0 +1,21 @@
+"""Calibration of a robot's physical parameters to measured tips, with exact Jacobians.
+
+``calibrate(robot, data, free=(...), loads=None, settings=CalibrationSettings())`` fits named
+physical parameters (``parameters``: precurvatures and their planes, stiffness ratios, nu,
+lengths, joint offsets, the registration of the measurement frame) to ``MeasuredTips`` (``data``:
+commanded actuations, measured tips, optional tip directions; CSV by ``read_measured_tips``) and
+returns a ``CalibrationResult`` (``result``): the calibrated ``Robot`` with its ``Calibration``
+block, standard deviations, correlations, the parameters the data do not determine
+(``identifiability``), residuals and ``predict``. The derivatives are exact, by the implicit
+function theorem on the model's graph (``kernels``); the rows are solved with warm starts
+(``rows``); the fit is ``scipy.optimize.least_squares`` (``solver``, ``problem``).
+"""
+
+from .data import MeasuredTips, read_measured_tips, write_measured_tips
+from .parameters import ParameterSpace
+from .result import CalibrationResult, predict_tips
+from .settings import CalibrationSettings
+from .solver import calibrate
+
+__all__ = ["CalibrationResult", "CalibrationSettings", "MeasuredTips", "ParameterSpace", "calibrate", "predict_tips",
+           "read_measured_tips", "write_measured_tips"]

@@ -1,0 +1,75 @@
+"""calibrate() on synthetic measurements of a perturbed Table 5 robot (tests/calibrate/synthetic.py):
+the known truth is recovered within the reported standard deviations, a parameter the data cannot
+determine is reported and held at its nominal value, bad input is a ValueError naming the field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ctr_casadi.calibrate import MeasuredTips, calibrate
+
+from . import synthetic
+
+
+def test_truth_recovered_within_three_reported_deviations():
+    data, result = synthetic.noisy_fit()
+    truth = synthetic.truth_theta()
+    assert result.converged and not result.held and not result.excluded.any()
+    assert set(result.free) == set(result.space.select(synthetic.FREE))
+    for name in result.free:
+        error = result.parameters[name] - truth[result.space.index(name)]
+        assert abs(error) <= 3 * result.std[name], (name, error, result.std[name])
+    # the residual's deviation estimates the noise put in (40 x 3 coordinates: within 20 %)
+    assert abs(result.sigma / synthetic.NOISE - 1) < 0.2
+    # the calibrated robot carries what was fitted
+    calibration = result.robot.calibration
+    assert calibration.alpha_offset == pytest.approx([result.parameters["alpha_offset_0"], result.parameters["alpha_offset_1"]])
+    assert calibration.translation == pytest.approx([result.parameters[f"translation_{k}"] for k in range(3)])
+    assert result.robot.tubes[0].precurvature == result.parameters["precurvature_0"]
+    # errors drop from the nominal robot's to the noise level
+    assert np.mean(result.tip_errors) < 3 * synthetic.NOISE < np.mean(result.nominal_tip_errors)
+
+
+def test_unidentifiable_parameters_are_reported_and_held_at_nominal():
+    data, _ = synthetic.noisy_fit()
+    free = ("precurvature", "stiffness", "alpha_offset", "beta_offset_0", "poisson_ratio", "registration")
+    result = calibrate(synthetic.robot(), data, free=free, settings=synthetic.SETTINGS)
+    # without a load only the ratio of the two stiffnesses is seen; every alpha offset and a turn
+    # of the registration about the insertion axis rotate the robot alike
+    stiffness_held = [name for name in ("stiffness_0", "stiffness_1") if name in result.held]
+    assert len(stiffness_held) == 1 and "rotation_2" in result.held
+    assert "not determined" in result.held["rotation_2"]
+    for name in result.held:
+        assert name not in result.free and result.parameters[name] == result.nominal[name]
+    # what the data do see is still recovered: the stiffness ratio
+    ratio = result.parameters["stiffness_0"] / result.parameters["stiffness_1"]
+    fitted = next(name for name in ("stiffness_0", "stiffness_1") if name in result.free)
+    assert abs(ratio - synthetic.TRUTH_CHANGES["stiffness_0"]) <= 3 * result.std[fitted] * max(ratio, 1 / ratio) ** 2
+
+
+def test_bad_input_names_the_field():
+    data, _ = synthetic.noisy_fit()
+    with pytest.raises(ValueError, match="free must name parameters"):
+        calibrate(synthetic.robot(), data, free=("precurvature_7",), settings=synthetic.SETTINGS)
+    with pytest.raises(ValueError, match="data.actuations must have 6 columns"):
+        calibrate(__import__("ctr_casadi").presets.table2(), data, free=("precurvature",), settings=synthetic.SETTINGS)
+    with pytest.raises(ValueError, match="settings must be a CalibrationSettings"):
+        calibrate(synthetic.robot(), data, settings={"loss": "huber"})
+    with pytest.raises(ValueError, match="tip_positions must have one row per actuation"):
+        MeasuredTips(data.actuations, data.tip_positions[:-1])
+
+
+def test_a_known_joint_lag_is_fitted_back_within_its_deviation():
+    data, result, truth = synthetic.lag_fit()
+    assert result.converged and not result.held and not result.excluded.any()
+    space = result.space
+    for name in result.free:
+        error = result.parameters[name] - truth[space.index(name)]
+        assert abs(error) <= 3 * result.std[name], (name, error, result.std[name])
+    for name, lag in synthetic.TRUTH_LAGS.items():
+        assert result.std[name] < 0.1 * lag  # determined, not just within a wide deviation
+    # the lagged model fits to the noise; without the lag the same robot misses by far more
+    assert np.mean(result.tip_errors) < 3 * synthetic.NOISE
+    no_lag = calibrate(result.robot, data, free=("alpha_offset",), settings=synthetic.SETTINGS)
+    assert np.mean(no_lag.tip_errors) > 10 * synthetic.NOISE
