@@ -122,7 +122,8 @@ class ParameterSpace:
                   "straight_length": [t.straight_length for t in tubes], "curved_length": [t.curved_length for t in tubes],
                   "alpha_offset": list(cal.alpha_offset) if cal else [0.0] * len(tubes),
                   "beta_offset": list(cal.beta_offset) if cal else [0.0] * len(tubes),
-                  "rotation_lag": [0.0] * len(tubes), "translation_lag": [0.0] * len(tubes)}
+                  "rotation_lag": list(cal.rotation_lag) if cal else [0.0] * len(tubes),
+                  "translation_lag": list(cal.translation_lag) if cal else [0.0] * len(tubes)}
         theta = [v for field in TUBE_FIELDS for v in values[field]]
         theta += [float(self._nominal_poisson().mean())] + [0.0] * 3
         theta += list(cal.translation) if cal else [0.0] * 3
@@ -212,9 +213,10 @@ class ParameterSpace:
         R0 = self.nominal_rotation() if R0 is None else R0
         return R0 @ cayley(parts["rotation"]), parts["translation"]
 
-    def robot_at(self, theta, notes: str = "") -> Robot:
+    def robot_at(self, theta, notes: str = "", dead_bands: tuple[float, float] = (1e-3, 1e-5)) -> Robot:
         """The calibrated ``Robot`` at theta: tubes with the fitted design, and a ``Calibration``
-        block with the offsets and the registration."""
+        block with the offsets, the registration and the joint lags (with the motion signs'
+        ``dead_bands`` [rad], [m] they were fitted with)."""
         theta = np.asarray(theta, dtype=float)
         p = self.design(theta, self.robot.design_vector())
         tubes = tuple(Tube(*p[8 * i:8 * i + 8], name=t.name) for i, t in enumerate(self.robot.tubes))
@@ -222,7 +224,10 @@ class ParameterSpace:
         offset = self.actuation_offset(theta)
         n = self.n_tubes
         R = _orthonormal(np.asarray(R, dtype=float))
-        calibration = Calibration(tuple(offset[:n]), tuple(offset[n:]), tuple(map(tuple, R)), tuple(np.ravel(t)), notes)
+        parts = self.split(theta)
+        calibration = Calibration(tuple(offset[:n]), tuple(offset[n:]), tuple(map(tuple, R)), tuple(np.ravel(t)), notes,
+                                  rotation_lag=tuple(parts["rotation_lag"]), translation_lag=tuple(parts["translation_lag"]),
+                                  rotation_dead_band=dead_bands[0], translation_dead_band=dead_bands[1])
         return Robot(tubes, name=self.robot.name, notes=self.robot.notes, calibration=calibration)
 
 

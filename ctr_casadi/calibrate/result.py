@@ -21,9 +21,9 @@ class CalibrationResult:
     """The outcome of ``calibrate`` (SI units; parameter names: ``parameters`` module)."""
 
     robot: Robot
-    """The calibrated robot: fitted tubes and a ``Calibration`` block (joint offsets, R, t). The
-    joint lags (``rotation_lag_<i>``, ``translation_lag_<i>``) have no place in a ``Calibration``:
-    they are in ``parameters`` and ``predict`` applies them."""
+    """The calibrated robot: fitted tubes and a ``Calibration`` block (joint offsets, R, t, and
+    the joint lags ``rotation_lag_<i>``, ``translation_lag_<i>`` with their dead bands), so that
+    its robot file predicts what ``predict`` does (``predict_tips``)."""
     parameters: dict
     """Every parameter's value, name -> value (held and not-free ones at their nominal values)."""
     nominal: dict
@@ -102,11 +102,13 @@ class CalibrationResult:
                 "evaluations": self.evaluations, "time_s": self.time_s}
 
 
-def predict_tips(robot: Robot, actuations, settings=None) -> np.ndarray:
+def predict_tips(robot: Robot, actuations, settings=None, motion_signs=None) -> np.ndarray:
     """(K, 3) tips [m] in the measurement frame of a (calibrated) ``robot`` for (K, 2n) COMMANDED
-    actuations: its ``calibration`` offsets added, its registration applied (identity without
-    one), no load, no joint lag (a robot file has none); NaN where a row has no valid shape. ``settings``: a ``CalibrationSettings``
-    (the model; default PCS order 4, 1 piece per section)."""
+    actuations: its ``calibration`` offsets added, its joint lags times the motion signs
+    subtracted (``motion_signs`` (K, 2n), or None: derived from the rows' order with the
+    calibration's dead bands, no history before the first row), its registration applied
+    (identity without one), no load; NaN where a row has no valid shape. ``settings``: a
+    ``CalibrationSettings`` (the model; default PCS order 4, 1 piece per section)."""
     settings = CalibrationSettings() if settings is None else settings
     if not isinstance(robot, Robot):
         raise ValueError(f"robot must be a ctr_casadi.Robot, got {type(robot).__name__}")
@@ -115,6 +117,13 @@ def predict_tips(robot: Robot, actuations, settings=None) -> np.ndarray:
         raise ValueError(f"actuations must be a finite (K, {2 * robot.n_tubes}) array [alpha | beta], got shape {Q.shape}")
     space, model = ParameterSpace(robot), settings.build_model(robot)
     kernels = build_kernels(model, space, settings.build_settings(), settings.threads, settings.derivative_directions)
+    calibration = robot.calibration
+    if motion_signs is not None:
+        signs = MeasuredTips(Q, np.zeros((len(Q), 3)), motion_signs=motion_signs).motion_signs
+    elif calibration is not None and calibration.has_lag:
+        signs = data_motion_signs(Q, calibration.rotation_dead_band, calibration.translation_dead_band)
+    else:
+        signs = np.zeros_like(Q)
     rows = RowSolver(model, space, kernels, Q, np.tile(model.unloaded_load_vector(None), (len(Q), 1)),
-                     settings.tolerance, settings.max_newton_steps)
+                     settings.tolerance, settings.max_newton_steps, signs)
     return rows.solve(space.nominal(), np.zeros((len(Q), model.n_unknowns))).tips

@@ -97,7 +97,9 @@ def _rounds(rows, data, space, free, settings):
 def _negative_lags(space: ParameterSpace, theta, free) -> dict:
     """{name: reason} of the fitted joint lags below 0: the lags are fitted without a bound (a start
     ON the bound 0 stalls trust-region reflective when the cost pulls across it) and one the data
-    put below 0 is no lag (the joint leads its command): held at 0 and the rest refitted."""
+    put below 0 is no lag (the joint leads its command): held at 0 and the rest refitted. Like the
+    other holds, not when the refit rounds are used up or nothing else would stay free: then the
+    negative value is what the result reports."""
     return {name: f"fitted {theta[space.index(name)]:.3g} < 0: the data show no lag of this joint (held at 0)"
             for name in free if name in space.lag_names and theta[space.index(name)] < 0}
 
@@ -140,7 +142,7 @@ def calibrate(robot: Robot, data: MeasuredTips, free=DEFAULT_FREE,
     notes = (f"calibrated ({label}) on {int(used.sum())} measured tips; free: {', '.join(free)}; "
              f"mean tip error {np.nanmean(np.linalg.norm(residuals, axis=1)) * 1e3:.3f} mm")
     return CalibrationResult(
-        robot=space.robot_at(theta, notes), parameters=dict(zip(names, theta)), nominal=dict(zip(names, space.nominal())),
+        robot=space.robot_at(theta, notes, (settings.rotation_dead_band, settings.translation_dead_band)), parameters=dict(zip(names, theta)), nominal=dict(zip(names, space.nominal())),
         free=tuple(free), held=held, std=std, correlation=corr, sigma=float(np.sqrt(sigma2)), residuals=residuals,
         tip_errors=np.linalg.norm(residuals, axis=1),
         nominal_tip_errors=np.linalg.norm(at_nominal.tips - data.tip_positions, axis=1),

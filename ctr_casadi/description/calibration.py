@@ -6,7 +6,12 @@ robot file stores it):
 
 * joint offsets: the model's actuation is the commanded one plus the offsets,
   ``alpha_model = alpha_commanded + alpha_offset`` and ``beta_model = beta_commanded + beta_offset``;
-* the registration: a point ``r`` of the base frame is ``R r + t`` in the measurement frame.
+* the registration: a point ``r`` of the base frame is ``R r + t`` in the measurement frame;
+* optional joint lags (friction at the transmission): a joint whose last commanded motion had the
+  sign s (-1, 0 before its first motion, +1; a motion counts once it exceeds the dead band) lags
+  its command by ``lag * s``: ``alpha_model = alpha_commanded + alpha_offset - rotation_lag * s``,
+  the same for beta with ``translation_lag``. The signs come from the order of the commands
+  (``ctr_casadi.calibrate.motion_signs``); with every lag 0 the order does not matter.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .validation import vector
+from .validation import real, vector
 
 #: How far from orthonormal [max-abs entry of R^T R - I] a registration rotation may be: a file
 #: written with 17 significant digits stays far below, a hand-typed rounded matrix above it.
@@ -36,10 +41,26 @@ class Calibration:
     """t [m]: the base frame's origin in the measurement frame."""
     notes: str = ""
     """Free text: the data it was fitted to, its residuals."""
+    rotation_lag: tuple[float, ...] = ()
+    """Lag of each rotation joint [rad] against its last motion's direction; () for none (zeros)."""
+    translation_lag: tuple[float, ...] = ()
+    """Lag of each translation joint [m] against its last motion's direction; () for none (zeros)."""
+    rotation_dead_band: float = 1e-3
+    """A rotation command must move back by more than this [rad] to flip its motion sign."""
+    translation_dead_band: float = 1e-5
+    """A translation command must move back by more than this [m] to flip its motion sign."""
 
     def __post_init__(self):
         alpha = vector("calibration.alpha_offset", self.alpha_offset)
         beta = vector("calibration.beta_offset", self.beta_offset, len(alpha))
+        for name in ("rotation_lag", "translation_lag"):
+            lag = vector(f"calibration.{name}", self.__dict__[name] or (0.0,) * len(alpha), len(alpha))
+            object.__setattr__(self, name, lag)
+        for name in ("rotation_dead_band", "translation_dead_band"):
+            band = real(f"calibration.{name}", self.__dict__[name])
+            if band < 0:
+                raise ValueError(f"calibration.{name} must be >= 0, got {band:g}")
+            object.__setattr__(self, name, band)
         try:
             rows = [vector(f"calibration.rotation[{k}]", row, 3) for k, row in enumerate(self.rotation)]
         except TypeError:
@@ -66,9 +87,17 @@ class Calibration:
     def rotation_matrix(self) -> np.ndarray:
         return np.array(self.rotation)
 
-    def model_actuation(self, q_commanded) -> np.ndarray:
-        """(..., 2n) commanded [alpha | beta] -> the model's actuation (offsets added)."""
-        return np.asarray(q_commanded, dtype=float) + np.r_[self.alpha_offset, self.beta_offset]
+    @property
+    def has_lag(self) -> bool:
+        return any(self.rotation_lag) or any(self.translation_lag)
+
+    def model_actuation(self, q_commanded, motion_signs=None) -> np.ndarray:
+        """(..., 2n) commanded [alpha | beta] -> the model's actuation: offsets added, and the lags
+        times ``motion_signs`` ((..., 2n) of -1, 0, +1; None: no lag applied) subtracted."""
+        q = np.asarray(q_commanded, dtype=float) + np.r_[self.alpha_offset, self.beta_offset]
+        if motion_signs is None:
+            return q
+        return q - np.r_[self.rotation_lag, self.translation_lag] * np.asarray(motion_signs, dtype=float)
 
     def to_measurement_frame(self, points) -> np.ndarray:
         """(..., 3) base-frame points [m] -> the measurement frame: R r + t."""

@@ -170,6 +170,12 @@ def _calibration(source: str, table, n_tubes: int) -> Calibration:
         values["translation"] = _numbers(source, "calibration.translation", table["translation"], 3, "x, y, z [m]")
     if "notes" in table:
         values["notes"] = _text(source, "calibration.notes", table["notes"])
+    for key in ("rotation_lag", "translation_lag"):
+        if key in table:
+            values[key] = _numbers(source, f"calibration.{key}", table[key], n_tubes, "one per tube, innermost first")
+    for key in ("rotation_dead_band", "translation_dead_band"):
+        if key in table:
+            values[key] = _number(source, f"calibration.{key}", table[key], "rad" if key.startswith("rotation") else "m")
     try:
         return Calibration(**values)
     except ValueError as error:
@@ -265,6 +271,11 @@ def robot_document(robot: Robot) -> dict:
             "rotation": [[float(v) for v in row] for row in calibration.rotation],
             "translation": [float(v) for v in calibration.translation],
         }
+        if calibration.has_lag:
+            table["rotation_lag"] = [float(v) for v in calibration.rotation_lag]
+            table["translation_lag"] = [float(v) for v in calibration.translation_lag]
+            table["rotation_dead_band"] = float(calibration.rotation_dead_band)
+            table["translation_dead_band"] = float(calibration.translation_dead_band)
         if calibration.notes:
             table["notes"] = calibration.notes
         document["calibration"] = table

@@ -144,8 +144,8 @@ def _functions(y, d, w, c, rows: dict, tip, ny: int, corridor=None) -> dict:
 def _corridor_derivatives(x, rows: dict, tip, objective, lam, mu, corridor) -> tuple:
     """d [g; tip] / dx and the Hessian of objective + lam^T g + mu^T tip, the corridor rows
     F(P_k) (P the backbone nodes) through the nodes' Jacobian J_P and the explicit dF/dp, d2F/dp2:
-    rows dF(P_k)^T J_k; Hessian J_P^T diag(lam_k d2F(P_k)) J_P + the Hessian of v^T P at fixed
-    v = lam_k dF(P_k). Differentiating F itself along every direction of x made the C 8x larger
+    rows dF(P_k)^T J_k; in the Hessian, F replaced by its second-order model about the nodes
+    (exact at the point: J_P^T diag(lam_k d2F(P_k)) J_P + sum_k lam_k dF(P_k) . d2P_k). Differentiating F itself along every direction of x made the C 8x larger
     and the Hessian 4x slower (docs/design.md)."""
     points, parameters, (_, gradient_of, hessian_of) = corridor
     n, kinds = points.size2(), list(rows)
@@ -160,12 +160,15 @@ def _corridor_derivatives(x, rows: dict, tip, objective, lam, mu, corridor) -> t
     jac = ca.vertcat(jac_all[:a, :], jac_corridor, jac_all[a : m + 3, :])
     lam_c = lam[a : a + n]
     lam_others = ca.vertcat(lam[:a], lam[a + n :])
-    v = ca.MX.sym("v", 3 * n)
-    hess_fixed = ca.hessian(objective + ca.dot(lam_others, others) + ca.dot(mu, tip) + ca.dot(v, flat), x)[0]
-    hess_fixed = ca.substitute(hess_fixed, v, ca.vec(grads * ca.repmat(lam_c.T, 3, 1)))
-    blocks = hessian_of(points, parameters)
-    weights = ca.diagcat(*[lam_c[k] * blocks[:, 3 * k : 3 * k + 3] for k in range(n)])
-    return jac, ca.densify(hess_fixed + jac_points.T @ weights @ jac_points)
+    # the corridor term as its second-order model about the nodes P0 (symbols, replaced by the
+    # nodes after differentiation): the same Hessian, in the one forward-over-reverse sweep
+    p0, g0, h0 = ca.MX.sym("P0", 3 * n), ca.MX.sym("dF0", 3 * n), ca.MX.sym("d2F0", 3, 3 * n)
+    delta = flat - p0
+    weights = ca.diagcat(*[lam_c[k] * h0[:, 3 * k : 3 * k + 3] for k in range(n)])
+    model = ca.dot(g0 * ca.vec(ca.repmat(lam_c.T, 3, 1)), delta) + 0.5 * ca.bilin(weights, delta, delta)
+    hess = ca.hessian(objective + ca.dot(lam_others, others) + ca.dot(mu, tip) + model, x)[0]
+    hess = ca.substitute([hess], [p0, g0, h0], [flat, ca.vec(grads), hessian_of(points, parameters)])[0]
+    return jac, ca.densify(hess)
 
 
 def expanded_instruction_counts(kernels: TargetKernels) -> dict:

@@ -25,7 +25,7 @@ from .settings import DesignSettings
 
 TOP_KEYS = ("robot", "targets", "free", "bounds", "load", "corridor", "settings")
 LOAD_KEYS = ("tip_forces", "tip_moment", "point_forces", "distributed_force", "gravity")
-CORRIDOR_KEYS = tuple(f.name for f in fields(Corridor))
+CORRIDOR_KEYS = ("centerline", "file", "radius", "clearance", "open_exit", "margin")
 SETTINGS_KEYS = tuple(f.name for f in fields(DesignSettings) if f.name != "build") + ("backend",)
 
 
@@ -78,6 +78,27 @@ def _targets(value, folder: Path) -> np.ndarray:
     if isinstance(value, str):
         return read_targets_csv(folder / value)
     return check_targets(value)
+
+
+def _corridor(table: dict, folder: Path) -> Corridor | None:
+    """[corridor]: centerline = [[x, y, z], ...] or file = "a CSV relative to the problem file"
+    (header x,y,z[,radius]), radius (one number or one per point), clearance, open_exit, margin."""
+    _check_keys(table, CORRIDOR_KEYS, "[corridor]")
+    if not table:
+        return None
+    options = {k: v for k, v in table.items() if k not in ("centerline", "file", "radius")}
+    if ("centerline" in table) == ("file" in table):
+        raise ValueError("[corridor] needs exactly one of centerline (inline points) and file (a CSV)")
+    try:
+        if "file" in table:
+            if not isinstance(table["file"], str):
+                raise ValueError(f"file must be a path (string), got {table['file']!r}")
+            return Corridor.from_csv(folder / table["file"], table.get("radius"), **options)
+        if "radius" not in table:
+            raise ValueError("radius is required")
+        return Corridor.from_polyline(table["centerline"], table["radius"], **options)
+    except ValueError as error:
+        raise ValueError(f"[corridor] {error}") from None
 
 
 def _loads(table: dict) -> Loads | None:
@@ -133,9 +154,7 @@ def read_problem(path) -> DesignProblemFile:
     free = data["free"]
     if not isinstance(free, list) or not all(isinstance(entry, str) for entry in free):
         raise ValueError(f"free must be a list of parameter names, got {free!r}")
-    corridor_table = _table(data, "corridor")
-    _check_keys(corridor_table, CORRIDOR_KEYS, "[corridor]")
     return DesignProblemFile(robot=load_robot(robot_spec), targets=_targets(data["targets"], folder), free=tuple(free),
                              bounds=_table(data, "bounds"), loads=_loads(_table(data, "load")),
-                             corridor=Corridor(**corridor_table) if corridor_table else None,
+                             corridor=_corridor(_table(data, "corridor"), folder),
                              settings=_settings(_table(data, "settings")))

@@ -41,16 +41,21 @@ def plot_shapes(problem, rows_fixed: list[dict], rows_free: list[dict], path) ->
     print(f"wrote {path}")
 
 
-def _tube_surface(corridor: Corridor, count: int = 40, around: int = 24):
-    centre = corridor.centreline(count)
+def _tube_surface(corridor: Corridor, around: int = 24):
+    """(P, around, 3) rings of the lumen radius around the centreline points (frames carried
+    along the polyline from the exit's normal and binormal)."""
+    centre = corridor.points
     tangents = np.gradient(centre, axis=0)
     tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
-    b = corridor.binormal()
-    normals = np.cross(b, tangents)
+    normals, b = np.empty_like(centre), np.empty_like(centre)
+    normal = corridor.exit_normal()
+    for j in range(len(centre) - 1, -1, -1):
+        normal = normal - (normal @ tangents[j]) * tangents[j]
+        normals[j] = normal / np.linalg.norm(normal)
+        b[j] = np.cross(tangents[j], normals[j])
     phi = np.linspace(0, 2 * np.pi, around)
-    r = corridor.radius
-    surface = centre[:, None, :] + r * (np.cos(phi)[None, :, None] * normals[:, None, :] + np.sin(phi)[None, :, None] * b)
-    return surface
+    r = corridor.radii()[:, None, None]
+    return centre[:, None, :] + r * (np.cos(phi)[None, :, None] * normals[:, None, :] + np.sin(phi)[None, :, None] * b[:, None, :])
 
 
 def plot_corridor(problem, rows: list[dict], path) -> None:
@@ -64,12 +69,12 @@ def plot_corridor(problem, rows: list[dict], path) -> None:
         if view == "3d":
             ax.plot_wireframe(surface[:, :, 0], surface[:, :, 1], surface[:, :, 2], color="0.6", lw=0.3)
         else:
-            centre = 1e3 * corridor.centreline(60)
-            normal = np.cross(corridor.binormal(), np.gradient(centre, axis=0))
-            normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+            centre = 1e3 * corridor.points  # the walls in the x-z plane (the study's bending plane)
+            tangent = np.gradient(centre[:, [0, 2]], axis=0)
+            normal = np.column_stack([tangent[:, 1], -tangent[:, 0]]) / np.linalg.norm(tangent, axis=1, keepdims=True)
             for sign in (1, -1):
-                wall = centre + sign * 1e3 * corridor.radius * normal
-                ax.plot(wall[:, 0], wall[:, 2], color="0.4", lw=1.0, label="corridor wall" if sign == 1 else None)
+                wall = centre[:, [0, 2]] + sign * 1e3 * corridor.radii()[:, None] * normal
+                ax.plot(wall[:, 0], wall[:, 1], color="0.4", lw=1.0, label="corridor wall" if sign == 1 else None)
         for j, row in enumerate(rows):
             backbone = 1e3 * row["_pcs"].backbone
             everything.append(backbone)
@@ -103,9 +108,9 @@ def log_corridor_rerun(problem, rows: list[dict], path) -> None:
     corridor = problem.settings.corridor
     robot = problem.robot_of(np.asarray(rows[0]["_design"]))
     logger = RerunLogger(robot, RerunSink.save(path), application_id="ctr_casadi_design_corridor")
-    logger.recording.log("robot/corridor", rr.LineStrips3D([corridor.centreline(80)], radii=corridor.radius,
+    logger.recording.log("robot/corridor", rr.LineStrips3D([corridor.points], radii=float(np.mean(corridor.radii())),
                                                           colors=[(160, 160, 160, 90)]), static=True)
-    logger.recording.log("robot/corridor_exit", rr.Points3D([corridor.exit_point()], radii=corridor.radius,
+    logger.recording.log("robot/corridor_exit", rr.Points3D([corridor.exit_point()], radii=float(corridor.radii()[-1]),
                                                            colors=[(120, 120, 120)]), static=True)
     logger.recording.log("robot/targets", rr.Points3D(problem.settings.targets(), radii=0.0008, colors=[(220, 0, 0)]),
                          static=True)

@@ -157,7 +157,7 @@ def run_default(args, settings, fixed_max_iter) -> dict:
 
 def run_corridor(args, settings) -> dict:
     phases = Progress(4, "design study, corridor", settings.progress)
-    settings = replace(settings, corridor=Corridor(), target_set="corridor")
+    settings = replace(settings, corridor=Corridor.arc(), target_set="corridor")
     problem = DesignProblem(settings)
     actuation_start, unknowns_start, sampling_time = _starts(problem)
     phases.step("done: starts")

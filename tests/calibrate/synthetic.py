@@ -75,6 +75,7 @@ def noisy_fit():
 TRUTH_LAGS = {"rotation_lag_0": 0.06, "rotation_lag_1": 0.035}
 LAG_ROWS = 36
 LAG_FREE = ("precurvature", "alpha_offset", "rotation_lag")
+SETTINGS_DEAD_BANDS = (SETTINGS.rotation_dead_band, SETTINGS.translation_dead_band)
 
 
 def trajectory(rows: int) -> np.ndarray:

@@ -4,6 +4,8 @@ determine is reported and held at its nominal value, bad input is a ValueError n
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -69,7 +71,43 @@ def test_a_known_joint_lag_is_fitted_back_within_its_deviation():
         assert abs(error) <= 3 * result.std[name], (name, error, result.std[name])
     for name, lag in synthetic.TRUTH_LAGS.items():
         assert result.std[name] < 0.1 * lag  # determined, not just within a wide deviation
-    # the lagged model fits to the noise; without the lag the same robot misses by far more
+    # the lagged model fits to the noise; the same parameters without the lag miss by far more
     assert np.mean(result.tip_errors) < 3 * synthetic.NOISE
-    no_lag = calibrate(result.robot, data, free=("alpha_offset",), settings=synthetic.SETTINGS)
-    assert np.mean(no_lag.tip_errors) > 10 * synthetic.NOISE
+    theta = result.theta.copy()
+    theta[[space.index(name) for name in synthetic.TRUTH_LAGS]] = 0.0
+    without = dataclasses.replace(result, theta=theta).predict(data.actuations)  # signs from the row order
+    assert np.mean(np.linalg.norm(without - data.tip_positions, axis=1)) > 10 * synthetic.NOISE
+
+
+def test_a_lag_the_data_put_below_zero_is_held_at_zero():
+    data, fitted, _ = synthetic.lag_fit()
+    # the same tips with every motion sign flipped: the joints now LEAD their commands
+    flipped = MeasuredTips(data.actuations, data.tip_positions,
+                           motion_signs=-data.with_motion_signs(*synthetic.SETTINGS_DEAD_BANDS).motion_signs)
+    result = calibrate(fitted.space.robot, flipped, free=("alpha_offset", "rotation_lag"), settings=synthetic.SETTINGS)
+    for name in synthetic.TRUTH_LAGS:
+        assert name in result.held and "< 0: the data show no lag" in result.held[name], result.held
+        assert result.parameters[name] == 0.0
+
+
+def test_the_calibrated_robot_file_predicts_what_the_result_predicts(tmp_path):
+    """The lags travel in the Calibration block: a calibrated robot written to a file and read back
+    predicts (predict_tips, what `ctr-casadi predict` runs) the result's own predictions, with the
+    motion signs derived from the rows' order in both."""
+    from ctr_casadi.calibrate import predict_tips
+    from ctr_casadi.description.robot import Robot
+
+    data, result, _ = synthetic.lag_fit()
+    calibration = result.robot.calibration
+    assert calibration.has_lag
+    for name, lag in synthetic.TRUTH_LAGS.items():
+        field, tube = name.rsplit("_", 1)
+        assert getattr(calibration, field)[int(tube)] == result.parameters[name]
+    result.robot.to_file(tmp_path / "calibrated.toml")
+    robot = Robot.from_file(tmp_path / "calibrated.toml")
+    assert robot == result.robot
+    Q = data.actuations
+    np.testing.assert_allclose(predict_tips(robot, Q, synthetic.SETTINGS), result.predict(Q), rtol=0, atol=1e-9)
+    unlagged = dataclasses.replace(robot, calibration=dataclasses.replace(
+        calibration, rotation_lag=(), translation_lag=()))
+    assert np.abs(predict_tips(unlagged, Q, synthetic.SETTINGS) - result.predict(Q)).max() > 1e-4  # the lags matter

@@ -24,8 +24,7 @@ targets = "targets.csv"
 tip_forces = { "0" = [0.0, -0.01, 0.0] }
 point_forces = [[0.05, 0.0, 0.01, 0.0]]
 [corridor]
-bend_radius = 0.2
-length = 0.05
+centerline = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.02, 0.0, 0.15]]
 radius = 0.005
 [settings]
 pieces_per_section = 2
@@ -46,7 +45,7 @@ def test_a_valid_problem_file_reads_into_the_arguments(tmp_path):
     assert problem.robot.n_tubes == 2 and problem.free == ("precurvature", "curved_length[1]")
     np.testing.assert_array_equal(problem.targets, [[0.01, 0.0, 0.19], [0.0, 0.02, 0.18]])
     assert problem.loads.tip_forces[0] == (0.0, -0.01, 0.0) and problem.loads.point_forces[0][0] == 0.05
-    assert problem.corridor == cc.design.Corridor(bend_radius=0.2, length=0.05, radius=0.005)
+    assert problem.corridor == cc.design.Corridor.from_polyline([[0, 0, 0], [0, 0, 0.1], [0.02, 0, 0.15]], 0.005)
     assert problem.settings.pieces_per_section == 2 and problem.settings.build.backend == "vm"
     design = cc.design.DesignProblem(**problem.arguments())  # accepted as it is by the library
     assert design.space.size == 3 and design.model.n_tubes == 2
@@ -56,7 +55,11 @@ def test_a_valid_problem_file_reads_into_the_arguments(tmp_path):
     (("free = [", "fre = ["), "unknown key 'fre'; did you mean 'free'?"),
     (("pieces_per_section", "pieces_per_sectoin"), "unknown key 'pieces_per_sectoin'; did you mean 'pieces_per_section'?"),
     (("tip_forces", "tip_force"), "[load]: unknown key 'tip_force'; did you mean 'tip_forces'?"),
-    (("bend_radius = 0.2", "bend_radius = -0.2"), "bend_radius must be > 0"),
+    (("radius = 0.005", "radius = -0.005"), "[corridor] radius must be > 0"),
+    (("centerline = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.1]", "centerline = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]"),
+     "[corridor] centerline point 1 repeats the point before it"),
+    (("centerline = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.1], [0.02, 0.0, 0.15]]", 'file = "corridor.csv"'),
+     "[corridor] corridor file"),
     (('"precurvature[0]" = [0.0, 30.0]', '"precurvature[0]" = [30.0, 0.0]'), "must have low <= high"),
     (('"curved_length[1]"', '"curved_lenght[1]"'), "did you mean 'curved_length'?"),
     (("pieces_per_section = 2", "pieces_per_section = 0"), "[settings] pieces_per_section must be an integer in [1, 50]"),

@@ -1,6 +1,9 @@
 /* Solve the shape: z_out (N_Z), tip_position (3), tip_rotation (9), residual_norm, converged,
    status (one of ${PREFIX}_STATUS_*), invalid_input_bits (${PREFIX}_INVALID_*; 0 = valid).
-   Any output pointer may be NULL. Returns the generated function's status (0 = evaluated). */
+   Any output pointer may be NULL. Returns the generated function's status (0 = evaluated).
+   z_guess all zeros (every entry exactly 0) is a COLD start: under a large load (load number over
+   the library's cold_start_load_number) the unloaded robot is solved and the load followed by the
+   ramp instead of direct Newton; any other z_guess (a previous z_out) is a warm start from it. */
 static inline int ${prefix}_solve_step(${prefix}_workspace *ws, const double *q, const double *w,
     ${p_arg}const double *z_guess, double *z_out, double *tip_position, double *tip_rotation,
     double *residual_norm, double *converged, double *status, double *invalid_input_bits) {
