@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..codegen import backend as codegen_backend
 from ..codegen.functions import BACKENDS, FunctionBuildSettings
 from ..description.validation import count, number, one_of, positive, setting, validate_fields
 from ..models.cosserat import CosseratModel
@@ -62,7 +63,8 @@ class CalibrationSettings:
     translation_dead_band: float = setting(1e-5, number(0.0))
     """The same for translations [m]."""
     backend: str = setting("auto", one_of(*BACKENDS))
-    """Compile the row kernels ("auto": when a C compiler exists, "c", or "vm": never)."""
+    """Compile the row kernels: "c", "vm" (never), or "auto": as ``model.solve`` does
+    (``$CTR_CASADI_BACKEND`` / ``codegen.backend.configure``; compiled when a C compiler exists)."""
 
     def __post_init__(self):
         validate_fields(self)
@@ -74,4 +76,5 @@ class CalibrationSettings:
         return PCSModel(robot, pieces_per_section=self.resolution, order=self.order, point_force_slots=point_force_slots)
 
     def build_settings(self) -> FunctionBuildSettings:
-        return FunctionBuildSettings(backend=self.backend)
+        backend = codegen_backend.resolved_backend() if self.backend == "auto" else self.backend
+        return FunctionBuildSettings(backend=backend)
