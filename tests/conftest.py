@@ -18,6 +18,10 @@ import pytest
 # small model; CTR_CASADI_BACKEND=auto python -m pytest runs everything compiled. Set before
 # ctr_casadi is imported (the backend reads it on first use).
 os.environ.setdefault("CTR_CASADI_BACKEND", "vm")
+# The libraries the suite compiles are compiled at -O1: half the compile time of the default -O3
+# (PCS order 2, 5 pieces: 10 s against 21 s), the same IEEE arithmetic (no -ffast-math, no FMA
+# on the x86-64 baseline), so the same numbers; the suite checks correctness, never speed.
+os.environ.setdefault("CTR_CASADI_CFLAGS", "-O1 -fPIC -shared")
 
 import ctr_casadi as cc  # noqa: E402
 

@@ -202,3 +202,88 @@ def base_moment_balance(model, solution, robot, actuation, loads) -> tuple[float
     stiffness = sum(t.bending_stiffness for t in robot.tubes)
     bound = 1e-9 * np.linalg.norm(moment) + 10 * stiffness * model.settings.tolerance
     return float(np.linalg.norm(states[model.state_layout.moment, 0] - moment)), float(bound)
+
+
+def planar_link_rod_equilibrium(angles, length: float, bending_stiffness: float, tip_force, iterations: int = 50):
+    """A planar clamped rod of N rigid links (independent of every model): link j has the tangent
+    angle theta_j from the base z axis toward x, its energy is sum EI (theta_j - theta_{j-1})^2 / (2h)
+    (theta_0 = 0, the clamp, half a link behind link 1's midpoint: its term over h / 2) minus F . tip with tip = sum h (sin theta_j, cos theta_j) and F =
+    (F_x, F_z) a dead load. Newton on the gradient from ``angles`` (N,): the stationary angles, the
+    tip (x, z) and the eigenvalues of the energy's Hessian there (numpy, ascending)."""
+    theta = np.array(angles, dtype=float)
+    n, h = theta.size, length / theta.size
+    fx, fz = tip_force
+    stiffness = bending_stiffness / h * (2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1))
+    stiffness[0, 0], stiffness[-1, -1] = 3 * bending_stiffness / h, bending_stiffness / h
+    for _ in range(iterations):
+        gradient = stiffness @ theta - h * (fx * np.cos(theta) - fz * np.sin(theta))
+        hessian = stiffness + np.diag(h * (fx * np.sin(theta) + fz * np.cos(theta)))
+        step = np.linalg.solve(hessian, gradient)
+        theta -= step
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    hessian = stiffness + np.diag(h * (fx * np.sin(theta) + fz * np.cos(theta)))
+    tip = h * np.array([np.sin(theta).sum(), np.cos(theta).sum()])
+    return {"angles": theta, "tip": tip, "eigenvalues": np.linalg.eigvalsh(hessian),
+            "gradient": float(np.max(np.abs(stiffness @ theta - h * (fx * np.cos(theta) - fz * np.sin(theta)))))}
+
+
+def certify_node_by_node(arc_length, config, momentum, ends, end_names=None, tolerance: float = 1e-12):
+    """The conjugate-point certificate (``numerics.certificate.certify``) as first written: a Python
+    walk over the frames, one small numpy slogdet / solve / eigvals per frame. The reference the
+    batched ``certify`` must equal to round-off."""
+    from ctr_casadi.numerics.certificate import MAX_PHASE_STEP, Certificate
+
+    def measure_of(U, P):
+        if U.size == 0:
+            return 1.0
+        if not (np.all(np.isfinite(U)) and np.all(np.isfinite(P))):
+            return 0.0
+        sign, logdet = np.linalg.slogdet(U)
+        gram_sign, gram_logdet = np.linalg.slogdet(U.T @ U + P.T @ P)
+        if sign == 0 or gram_sign <= 0:
+            return 0.0
+        return float(sign * np.exp(logdet - 0.5 * gram_logdet))
+
+    def phases_of(U, P):
+        A = U + 1j * P
+        W = np.linalg.solve(A.T, (U - 1j * P).T).T
+        return float(np.angle(np.linalg.det(A))), float(np.sum(np.angle(np.linalg.eigvals(W))))
+
+    def frames():
+        swapped = np.zeros(len(ends), dtype=bool)
+        for k, s in enumerate(arc_length):
+            U, P = config[k].copy(), momentum[k].copy()
+            U[swapped], P[swapped] = momentum[k][swapped], -config[k][swapped]
+            if s > tolerance:
+                yield s, U.copy(), P.copy(), "step"
+            for j in np.flatnonzero(~swapped & (s >= ends - tolerance)):
+                U[j], P[j] = momentum[k][j], -config[k][j]
+                swapped[j] = True
+                yield s, U.copy(), P.copy(), f"end {j}"
+
+    arc_length = np.asarray(arc_length, dtype=float).ravel()
+    config, momentum = np.asarray(config, dtype=float), np.asarray(momentum, dtype=float)
+    ends = np.asarray(ends, dtype=float).ravel()
+    names = list(end_names) if end_names is not None else [f"coordinate {j}" for j in range(ends.size)]
+    margin, previous = float("inf"), None
+    for s, U, P, kind in frames():
+        measure = measure_of(U, P)
+        where = f"s = {s * 1e3:.3f} mm"
+        if kind != "step":
+            margin = min(margin, measure)
+        if not measure > 0:
+            what = "conjugate point" if kind == "step" else f"{names[int(kind.split()[1])]}'s free end not definite"
+            return Certificate(False, min(margin, measure), s, f"{what} at {where} (normalized det {measure:.3g})")
+        phases = phases_of(U, P)
+        if kind == "step" and previous is not None:
+            turn = -2.0 * float(np.angle(np.exp(1j * (phases[0] - previous[0]))))
+            crossings = (turn - (phases[1] - previous[1])) / (2 * np.pi)
+            if abs(turn) > MAX_PHASE_STEP:
+                return Certificate(False, float("nan"), s, f"not certified: Jacobi fields too coarsely sampled at "
+                                   f"{where} (judged by the det sign alone)", conclusive=False)
+            if round(crossings) != 0:
+                return Certificate(False, min(margin, -0.0), s,
+                                   f"conjugate point of even multiplicity before {where}")
+        previous = phases
+    return Certificate(True, margin)

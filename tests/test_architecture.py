@@ -41,9 +41,10 @@ MAX_FUNCTION_LINES = 80
 #: names the limit, e.g. "This module is over 400 lines because ...".
 LENGTH_REASON = re.compile(r"\b(over|more than|longer than)\s+~?400\s+lines\b[^.]*\bbecause\b", re.IGNORECASE | re.DOTALL)
 
-#: Exempt from the length rules by name: the single-file code generation is being split into the
-#: ``codegen`` subpackage's modules and is removed by that split. Its imports are still checked.
-LENGTH_EXEMPT = {f"{PACKAGE}.codegen._old_codegen"}
+#: Exempt from the length rules by name (its imports are still checked); each one must be a module
+#: of the package (``test_every_length_exemption_is_a_module``). Empty: the single-file code
+#: generation that was exempt has been split into the ``codegen`` subpackage and removed.
+LENGTH_EXEMPT: set[str] = set()
 
 
 def module_name(path: Path) -> str:
@@ -188,6 +189,12 @@ def test_every_module_is_read_and_has_a_layer():
     assert f"{PACKAGE}.layout.segments" in MODULES and f"{PACKAGE}.cli.__main__" in MODULES
     assert {name.split(".")[1] for name in MODULES if "." in name} <= set(LAYERS)
     assert layer(PACKAGE) == TOP and layer(f"{PACKAGE}.description.robot") == 0
+
+
+def test_every_length_exemption_is_a_module():
+    """An exemption outlives its module silently otherwise (and would exempt a new module that
+    happened to take the name)."""
+    assert LENGTH_EXEMPT <= set(MODULES), sorted(LENGTH_EXEMPT - set(MODULES))
 
 
 def test_relative_imports_resolve_to_modules():

@@ -32,29 +32,34 @@ def records(generated: GeneratedModel, role: str, rows: list[dict]) -> list[np.n
 
 
 def run_raw(harness: Path, library: Path, symbol: str, inputs: list[np.ndarray], mode: str, repeats: int,
-            n_out: int, clock: str = "wall") -> tuple[dict, np.ndarray]:
+            n_out: int, clock: str = "wall", with_times: bool = False) -> tuple[dict, np.ndarray]:
     """Time the C function ``symbol`` of ``library`` over the records ``inputs`` in ``mode`` (cold,
-    warm, fixed, carry, carry2: see the harness source) with the ``clock`` (``wall``: CLOCK_MONOTONIC,
-    ``cpu``: the thread's CPU time); returns (stats: median_us, mean_us, min_us, calls, converged,
-    records; the outputs of the last repetition, one row of ``n_out`` values per record)."""
+    warm, fixed, carry, carry2, carry3, carrygood: see the harness source) with the ``clock`` (``wall``: CLOCK_MONOTONIC,
+    ``cpu``: the thread's CPU time); returns (stats: median_us, mean_us, min_us, p99_us, p999_us,
+    max_us, calls, converged, records, and with ``with_times`` "times_us", every call's time in
+    call order; the outputs of the last repetition, one row of ``n_out`` values per record)."""
     if clock not in ("wall", "cpu"):
         raise ValueError(f"clock must be 'wall' or 'cpu', got {clock!r}")
     with tempfile.TemporaryDirectory() as tmp:
-        source, target = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
+        source, target, timing = Path(tmp) / "in.bin", Path(tmp) / "out.bin", Path(tmp) / "times.bin"
         np.concatenate([[len(inputs)], np.concatenate(inputs)]).astype(np.float64).tofile(source)
-        done = subprocess.run([str(harness), str(library), symbol, mode, str(source), str(target), str(repeats), clock],
-                              capture_output=True, text=True, check=True)
+        command = [str(harness), str(library), symbol, mode, str(source), str(target), str(repeats), clock]
+        done = subprocess.run(command + ([str(timing)] if with_times else []), capture_output=True, text=True,
+                              check=True)
         flat = np.fromfile(target, dtype=np.float64).reshape(len(inputs), n_out)
-    return json.loads(done.stdout), flat
+        stats = json.loads(done.stdout)
+        if with_times:
+            stats["times_us"] = np.fromfile(timing, dtype=np.float64)
+    return stats, flat
 
 
 def run_harness(harness: Path, generated: GeneratedModel, role: str, inputs: list[np.ndarray], mode: str,
-                repeats: int, clock: str = "wall") -> tuple[dict, dict]:
+                repeats: int, clock: str = "wall", with_times: bool = False) -> tuple[dict, dict]:
     """``run_raw`` of the library's ``role``; the outputs by name."""
     function = generated.compiled(role)
     sizes = [s.nnz for s in function.sparsity_out]
     stats, flat = run_raw(harness, generated.library, generated.function_names[role], inputs, mode, repeats,
-                          sum(sizes), clock)
+                          sum(sizes), clock, with_times)
     offsets = np.cumsum([0] + sizes)
     outputs = {name: flat[:, offsets[k]:offsets[k + 1]] for k, name in enumerate(function.name_out)}
     return stats, outputs

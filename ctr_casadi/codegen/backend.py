@@ -23,6 +23,10 @@ cache or builds it -- 10-70 s once, announced by one line on stderr saying where
   so the step takes a fresh Jacobian (the result does not depend on earlier calls). The input
   checks are the ones of ``ShapeModel.encode``, done on cached numbers (``FastInputs``).
 * ``stability``: ``<name>_shooting_jacobian``; ``tip_jacobians``: ``<name>_jacobians``.
+* the judgement of a cold solve and of the warm steps that do not continue a vouched-for root
+  (``ModelLibrary.warm_solve`` says which): the stability certificate on the Jacobi fields of
+  ``<name>_states_jacobian`` (the numpy part of ``numerics.certificate`` in Python): a root that
+  fails it is UNSTABLE, as in the VM.
 
 A compiled solve that does not converge is solved again in the VM (``rescue_in_vm``, on by
 default: the VM's continuation also ramps the tube rotations), so the compiled backend converges
@@ -221,20 +225,31 @@ class CompiledBackend:
         return solution
 
     def _judge(self, model, solution, robot) -> None:
-        """``stable`` and ``stability_margin`` of a compiled root, as the VM solve gives them: the
-        exact shooting Jacobian at it (``<name>_shooting_jacobian``); a CONVERGED root whose det sign
-        is not the reference's becomes UNSTABLE (the warm step judges by its carried matrix)."""
+        """``stable``, ``stability_margin`` and the certificate fields of a compiled root, as the
+        VM solve gives them: the exact shooting Jacobian at it (``<name>_shooting_jacobian``: the
+        margin, the det sign) and the stability certificate on the Jacobi fields computed in C
+        (``<name>_states_jacobian``, ``ModelLibrary.certificate``); ``stable`` is det sign ==
+        the reference's and certified. A CONVERGED root that is not stable becomes UNSTABLE (its
+        ``reason`` names where the certificate failed); an UNSTABLE one keeps its status."""
         if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE) or not solution.unknowns.size:
             return
-        jacobian = self.shooting_jacobian(model, solution, robot)
-        if jacobian is None:
+        point = self._point(model, solution, robot)
+        if point is None:
             return
+        library, z, q, w, p = point
+        jacobian = np.array(library.generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p).out("jacobian"))
         solution.stability_margin, sign = stability_margin(jacobian), det_sign(jacobian)
         solution.stable = bool(sign == model.reference_det_sign)
+        checked = library.certificate(z, q, w, p)
+        if checked is not None:
+            solution.certificate_margin, solution.certificate_failure = checked.margin, checked.failure
+            solution.stable = solution.stable and not checked.refuted
         if solution.status is SolveStatus.CONVERGED and not solution.stable:
             solution.status, solution.converged, solution.strategy = SolveStatus.UNSTABLE, False, "failed"
 
-    def shooting_jacobian(self, model, solution, robot):
+    def _point(self, model, solution, robot):
+        """(library, z, q, w, p) of a solution for the library's functions, or None (the VM runs;
+        a specialized library cannot take another robot)."""
         library = self.library(model)
         if library is None:
             return None
@@ -245,8 +260,14 @@ class CompiledBackend:
             return None
         else:
             q, w, p = model.encode(solution.actuation, solution.loads, robot)
-        z = np.asarray(solution.unknowns, dtype=float).ravel()
-        workspace = generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p)
+        return library, np.asarray(solution.unknowns, dtype=float).ravel(), q, w, p
+
+    def shooting_jacobian(self, model, solution, robot):
+        point = self._point(model, solution, robot)
+        if point is None:
+            return None
+        library, z, q, w, p = point
+        workspace = library.generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p)
         return np.array(workspace.out("jacobian"))
 
     def tip_jacobians(self, model, solution, robot):

@@ -16,6 +16,7 @@ when the design is embedded) and ``set_p`` (the line passing it, empty then too)
 
 from __future__ import annotations
 
+import textwrap
 from importlib import resources
 from string import Template
 
@@ -27,6 +28,7 @@ from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from .settings import CodegenSettings
 from .solve import output_names
+from .warm_step import warm_step_bound
 
 _TEMPLATES = resources.files(__package__) / "templates"
 
@@ -111,6 +113,26 @@ def design_block(model: ShapeModel, prefix: str, settings: CodegenSettings, embe
             "without regenerating the code. */\n" + array)
 
 
+def _warm_step_bound(settings: CodegenSettings) -> dict:
+    """The warm step's worst case (``warm_step.warm_step_bound``) for ``templates/warm_step.h``:
+    -1 for both counts when the full-solve fallback is on (no small bound)."""
+    bound = warm_step_bound(settings)
+    chord = settings.warm_chord_iterations
+    if bound is None:
+        note = ("-1: no bound here, the full-solve fallback (stage 2: fast_newton, then the load ramp) is on; "
+                "generate with warm_step_full_solve=False for one.")
+        counts = (-1, -1)
+    else:
+        note = (f"at most 2 chord stages x ({chord} chord steps + 1) residuals and 1 fresh Jacobian: no full-solve "
+                "fallback (warm_step_full_solve=False), a miss returns status ITERATION_LIMIT (or NON_FINITE), never "
+                "an unbounded solve.")
+        counts = bound
+    text = (f"Worst case of one warm step call in model evaluations, {note} A residual evaluation costs about "
+            "one <name>_graph call, a Jacobian about one <name>_shooting_jacobian call.")
+    comment = "\n".join(textwrap.wrap(text, 96, initial_indent="/* ", subsequent_indent="   ")) + " */"
+    return {"warm_max_residuals": counts[0], "warm_max_jacobians": counts[1], "warm_bound_comment": comment}
+
+
 def _fields(model: ShapeModel, prefix: str, settings: CodegenSettings) -> dict:
     design = model.design_layout
     if settings.specialize:
@@ -128,7 +150,7 @@ def _fields(model: ShapeModel, prefix: str, settings: CodegenSettings) -> dict:
         "set_p": "" if settings.specialize else "  ws->arg[i++] = p;\n",
         "status_defines": "\n".join(status_defines(prefix)),
         "validity_defines": "\n".join(validity_defines(prefix)),
-        **_load_offsets(model), **_state_fields(model),
+        **_load_offsets(model), **_state_fields(model), **_warm_step_bound(settings),
     }
 
 

@@ -1,5 +1,5 @@
-"""What goes into a library: role ("solve", "solve_tip", "graph", "shooting_jacobian", ["jacobians"],
-["warm_step"], ["batch_chain"]) -> the CasADi Function of that role, before the library prefix names it in C.
+"""What goes into a library: role ("solve", "solve_tip", "graph", "shooting_jacobian", ["states_jacobian"],
+["jacobians"], ["warm_step"], ["batch_chain"]) -> the CasADi Function of that role, before the library prefix names it in C.
 
 A new generated function gets a role here, a template block ``templates/<role>.h`` if
 controllers call it (``header.py``), and nothing else: ``generate`` builds, hashes and compiles
@@ -13,6 +13,7 @@ import numpy as np
 
 from ..analysis.jacobians import tip_jacobian_function
 from ..models.base import ShapeModel
+from ..models.certificate import field_basis, jacobi_expressions
 from .batch_chain import batch_chain_function
 from .settings import CodegenSettings
 from .solve import design_input, function_prefix, rootfinder, solve_functions
@@ -20,8 +21,9 @@ from .warm_step import warm_step_function
 
 #: Roles that are for Python callers only: controllers get no workspace for them in the header
 #: (the full solve's state matrix, the model graph, the shooting Jacobian the Python backend's
-#: stability check reads, the batch chain's large work memory).
-PYTHON_ONLY_ROLES = ("solve", "graph", "shooting_jacobian", "batch_chain")
+#: stability check reads, the Jacobi fields its stability certificate reads, the batch chain's
+#: large work memory).
+PYTHON_ONLY_ROLES = ("solve", "graph", "shooting_jacobian", "states_jacobian", "batch_chain")
 
 
 def specialized_function(function: ca.Function, design: np.ndarray) -> ca.Function:
@@ -59,13 +61,29 @@ def shooting_jacobian_function(model: ShapeModel, settings: CodegenSettings) -> 
                        graph.name_in()[:len(inputs)], ["jacobian"])
 
 
+def states_jacobian_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """``<model>_states_jacobian(z, q, w, [p]) -> (states, jacobian)``: the state matrix and
+    d [residual; vec(states)] / dz, dense, one forward sweep over the z directions
+    (``models.certificate.jacobi_expressions``, the VM's own expressions): the Jacobi fields the
+    compiled backend's stability certificate reads (``backend``)."""
+    graph = model.graph
+    z, q, w, p = (ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(4))
+    inputs = [z, q, w] + ([] if settings.specialize else [p])
+    return ca.Function(function_prefix(model, settings) + "_states_jacobian", inputs,
+                       list(jacobi_expressions(model, z, q, w, design_input(model, settings, p))),
+                       graph.name_in()[:len(inputs)], ["states", "jacobian"])
+
+
 def generated_function_roles(model: ShapeModel, settings: CodegenSettings) -> dict[str, ca.Function]:
-    """Role ("solve", "solve_tip", "graph", ["shooting_jacobian"], ["jacobians"], ["warm_step"],
-    ["batch_chain"]) -> Function of the library ("shooting_jacobian" if the model has unknowns)."""
+    """Role ("solve", "solve_tip", "graph", ["shooting_jacobian"], ["states_jacobian"], ["jacobians"],
+    ["warm_step"], ["batch_chain"]) -> Function of the library ("shooting_jacobian" if the model has
+    unknowns, "states_jacobian" if it also has a stability certificate: ``field_basis``)."""
     solves = solve_functions(model, settings)
     functions = {"solve": solves["solve"], "solve_tip": solves["solve_tip"], "graph": graph_function(model, settings)}
     if model.n_unknowns:
         functions["shooting_jacobian"] = shooting_jacobian_function(model, settings)
+        if field_basis(model, model.robot.design_vector()) is not None:
+            functions["states_jacobian"] = states_jacobian_function(model, settings)
     if settings.with_jacobians:
         jacobians = tip_jacobian_function(model, settings.tip_jacobian_directions)
         if settings.specialize:

@@ -17,6 +17,7 @@ import numpy as np
 from ..description.loads import Loads
 from ..description.robot import Actuation
 from ..models.base import ShapeModel
+from ..models.certificate import certificate
 from ..models.solution import LazySolution
 from ..numerics.stability import stability_margin
 from ..numerics.status import SolveStatus
@@ -95,29 +96,60 @@ class ModelLibrary:
 
     def warm_solve(self, actuation, loads, guess):
         """One warm step from ``guess`` (module docstring) as a ``Solution``, judged if it
-        converged: ``stable`` from the step's branch test (its carried matrix),
-        ``stability_margin`` from the exact shooting Jacobian when first read (it costs more than
-        the step); an UNSTABLE one is judged by the caller on the exact Jacobian (``_judge``)."""
+        converged: ``stable`` from the step's branch test (its carried matrix) and, where the step
+        does not continue a vouched-for root, the stability certificate (``certificate``):
+
+        * a step from a guess that is not the unknowns this thread's previous converged step
+          returned (a user's guess, a snapped neighbour: the stepper restarts), or one the carried
+          Jacobian's chord stage did not finish (stage 1 or 2: the unknowns moved out of its
+          reach, or the full solve ran), is certified; one that fails is UNSTABLE (``reason``
+          names the arc length) and is not carried on;
+        * a stage-0 step from the previous converged step's unknowns is not: ``stable`` then says
+          that it continues, by chord steps with the carried Jacobian and no det-sign change, a
+          chain of such steps that starts at a certified root (``certificate_margin`` nan).
+
+        ``stability_margin`` comes from the exact shooting Jacobian when first read (it costs more
+        than the step); an UNSTABLE one is judged by the caller on the exact Jacobian (``_judge``)."""
         start = time.perf_counter()
         q, w = self.inputs.encode(actuation, loads)
         stepper, latest = self.stepper()
-        if not _same_vector(guess, latest):
+        chained = _same_vector(guess, latest)
+        if not chained:
             stepper.reset(self.model._check_guess(guess))
         (z, tip_position, tip_rotation, _), (_, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
         status = _STATUS_BY_VALUE[int(status[0])]
         if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None
             self.inputs.reject(actuation, loads)
+        converged, checked = status is SolveStatus.CONVERGED, None
+        if converged and z.size and (not chained or stage[0] > 0):
+            checked = self.certificate(z, q, w, self.generated.design_vector)
+            if checked is not None and checked.refuted:
+                status, converged = SolveStatus.UNSTABLE, False
         elapsed = time.perf_counter() - start
-        converged = status is SolveStatus.CONVERGED
         self.local.latest = z if converged else None  # the stepper's buffer: what it starts from
         point = _WarmPoint(self, z.copy(), q, w)
         judged = converged and z.size
-        return self.make_solution(point.states, point.margin if judged else None, {
+        values = {
             "tip_position": tip_position.copy(), "tip_rotation": tip_rotation.copy(), "converged": converged,
             "status": status, "residual_norm": float(norm[0]), "iterations": int(chord[0]), "unknowns": point.z,
             "strategy": STRATEGIES[int(stage[0])] if converged else "failed", "solve_time_s": elapsed,
-            "actuation": actuation, "loads": loads, "stable": True if judged else None})
+            "actuation": actuation, "loads": loads, "stable": True if judged else None}
+        if checked is not None:
+            values.update(certificate_margin=checked.margin, certificate_failure=checked.failure,
+                          stable=not checked.refuted)
+        return self.make_solution(point.states, point.margin if judged else None, values)
+
+    def certificate(self, z, q, w, p):
+        """The stability certificate (``models.certificate``) of unknowns z at (q, w, p) on the
+        Jacobi fields the library computes in C (role "states_jacobian"; the numpy part in
+        Python), or None (a library without the role, a model without a certificate, a tip
+        moment)."""
+        if "states_jacobian" not in self.generated.function_names:
+            return None
+        workspace = self.generated.evaluate("states_jacobian", z=z, q=q, w=w, p=p)
+        d_states = np.array(workspace.out("jacobian"))[self.model.n_unknowns:]
+        return certificate(self.model, z, q, w, p, (np.array(workspace.out("states")), d_states))
 
     def solve(self, actuation, loads, guess, robot):
         """The full generated solve (cold, or from a guess where the library has no warm step, or

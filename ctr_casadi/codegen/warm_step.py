@@ -39,7 +39,10 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
     1. the exact Jacobian at z0, then the same chord steps from z0 with it; ``jacobian``
        returns that fresh Jacobian.
     2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
-       the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
+       the same as ``<name>_solve_tip``), then the exact Jacobian at its result. With
+       ``settings.warm_step_full_solve`` False there is no stage 2: a miss of stage 1 returns its
+       last chord iterate with status ITERATION_LIMIT (NON_FINITE if not finite), and the step
+       costs at most ``warm_step_bound(settings)`` evaluations.
 
     ``converged`` is 1 iff the returned z has max|residual| <= tolerance, everything is finite (the
     residual is evaluated at the returned z in every stage) and the branch test passes (stages 0
@@ -58,6 +61,27 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
     return cache[settings]
 
 
+def warm_step_bound(settings: CodegenSettings) -> tuple[int, int] | None:
+    """(residual evaluations, Jacobian evaluations) that one ``<name>_warm_step`` call costs at
+    most, or None when the full-solve fallback is on (``warm_step_full_solve``: fast_newton and the
+    load ramp have budgets of their own, far above a controller tick's). Each chord stage
+    evaluates the residual at its C + 1 iterates (C = ``warm_chord_iterations``); stage 1 adds
+    the one fresh Jacobian."""
+    if settings.warm_step_full_solve:
+        return None
+    return 2 * (settings.warm_chord_iterations + 1), 1
+
+
+def warm_step_evaluations(stage: int, chord_steps: int, settings: CodegenSettings) -> tuple[int, int] | None:
+    """(residual evaluations, Jacobian evaluations) of a warm step that returned from ``stage``
+    after ``chord_steps`` chord steps (its outputs), or None for stage 2 (the full solve counts
+    its own iterations)."""
+    if stage == 2:
+        return None
+    first = settings.warm_chord_iterations + 1 if stage == 1 else 0
+    return first + chord_steps + 1, stage
+
+
 def _stage_symbols(model: ShapeModel) -> list:
     """Inputs of every stage and chain level: (z, q, w, p, z0, H ~ J^-1, J, previous step dz,
     previous residual r)."""
@@ -73,11 +97,12 @@ def _dense_inverse(model: ShapeModel) -> ca.Function:
 
 
 def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Function, stage: int,
-                 tail: ca.Function) -> ca.Function:
+                 tail: ca.Function | None) -> ca.Function:
     """Level functions (z, q, w, p, z0, H, J, dz, r) -> outputs, innermost first. Level k
     evaluates r(z_k) and returns z_k if converged; else (k > 0, ``warm_broyden``) it updates
     H ~ J^-1 by the "good" Broyden rank-one (Sherman-Morrison) update with the previous step
-    (dz, r) and steps on, z_{k+1} = z_k - H r(z_k); the last level calls ``tail`` instead. What
+    (dz, r) and steps on, z_{k+1} = z_k - H r(z_k); the last level calls ``tail`` instead (None:
+    returns its own iterate, converged or not: the bounded step's end). What
     only a returning level needs (the carried matrix inv(H), its det sign, the status) is
     computed in its short-circuit branch, not at every level."""
     chord_steps = settings.warm_chord_iterations
@@ -105,10 +130,16 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
                 status == int(SolveStatus.CONVERGED), status]
         more = _stage_symbols(model)
         keep = ca.Function(label + "_keep", [*more, *kept], done)
-        on = ca.Function(label + "_on", [*more, *kept], following(*more))
-        switch = ca.Function.conditional(label, [on], keep)
         step = -H @ residual
         z_next = z + step if level < chord_steps else z
+        if following is None:
+            # the bounded step's last level: this iterate, with its honest status (ITERATION_LIMIT
+            # or NON_FINITE when it missed), whatever it is
+            following = ca.Function(label + "_eval", inputs, keep(z_next, q, w, p, z0, H, J, step, residual,
+                                                                  *returned))
+            continue
+        on = ca.Function(label + "_on", [*more, *kept], following(*more))
+        switch = ca.Function.conditional(label, [on], keep)
         following = ca.Function(label + "_eval", inputs,
                                 switch(ok, z_next, q, w, p, z0, H, J, step, residual, *returned))
     return following
@@ -142,7 +173,7 @@ def _build_warm_step(model: ShapeModel, settings: CodegenSettings) -> ca.Functio
     # The rootfinder's own Jacobian Function (jacobian, residual): the same C as the solve's.
     jacobian_and_residual = rootfinder(model, settings).get_function("jac_g_x")
     invert = _dense_inverse(model)
-    newton_stage = _full_solve_stage(model, settings, jacobian_and_residual)
+    newton_stage = _full_solve_stage(model, settings, jacobian_and_residual) if settings.warm_step_full_solve else None
     refresh_stage = _refresh_stage(model, _chord_chain(model, settings, invert, 1, newton_stage),
                                    jacobian_and_residual, invert)
     first_chain = _chord_chain(model, settings, invert, 0, refresh_stage)
@@ -151,10 +182,11 @@ def _build_warm_step(model: ShapeModel, settings: CodegenSettings) -> ca.Functio
     p = design_input(model, settings, p_sym)
     n_r = model.graph.sparsity_out(0).nnz()
     names = list(WARM_STEP_OUTPUTS[:-1])
-    step = ca.Function(f"{model.name}_warm{settings.warm_chord_iterations}_chain", [z0, q, w, p_sym, J0],
+    label = f"warm{settings.warm_chord_iterations}" + ("" if settings.warm_step_full_solve else "_bounded")
+    step = ca.Function(f"{model.name}_{label}_chain", [z0, q, w, p_sym, J0],
                        list(first_chain(z0, q, w, p, z0, invert(J0), J0, ca.DM.zeros(n_z), ca.DM.zeros(n_r))))
     out, bits = _validated(model, settings, list(step(z0, q, w, p_sym, J0)), names, z0, q, w, p, p_sym, J0,
-                           label=f"warm{settings.warm_chord_iterations}")
+                           label=label)
     inputs, in_names = signature(settings, q, w, p_sym, z0=z0, J0=J0)
     return ca.Function(function_prefix(model, settings) + "_warm_step", inputs, out + [bits], in_names,
                        list(WARM_STEP_OUTPUTS))

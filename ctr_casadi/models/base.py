@@ -27,6 +27,7 @@ from ..numerics.convergence import residual_norm
 from ..numerics.newton import SOLVER_BUILD_LOCK, NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, judge, stability_margin
 from . import backends
+from .certificate import certificate, judge_functions
 from .empty_segments import skipping_empty_segments
 from .physics import PHI_MAX
 from .sampling import sample_between_nodes
@@ -217,6 +218,14 @@ class ShapeModel:
         jac = backends.shooting_jacobian(self, solution, robot)  # compiled, or the VM
         return stability_margin(jac), det_sign(jac)
 
+    def certificate(self, solution: Solution, robot: Robot | None = None):
+        """The stability certificate of a solution's unknowns (``models.certificate``, evaluated in
+        the VM): a ``numerics.certificate.Certificate``, or None for a model without one."""
+        if not isinstance(solution, Solution):
+            raise ValueError(f"solution must be a ctr_casadi.Solution, got {type(solution).__name__}")
+        q, w, p = self.encode(solution.actuation, solution.loads, robot)
+        return certificate(self, solution.unknowns, q, w, p) if self.n_unknowns else None
+
     def stability_margin(self, solution: Solution, robot: Robot | None = None) -> float:
         """Smallest singular value of the shooting Jacobian at a solution (-> 0 near a snap)."""
         return self.stability(solution, robot)[0]
@@ -338,7 +347,8 @@ class ShapeModel:
         )
 
     def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:  # numerics.stability
-        return judge(self.shooting_jacobian_function, self.reference_det_sign, z, q, w, p, residual_ok, continuation_failed)
+        jacobian, certified = judge_functions(self)  # models.certificate: one forward sweep for both
+        return judge(jacobian, self.reference_det_sign, z, q, w, p, residual_ok, continuation_failed, certified)
 
     def solution_from_unknowns(self, z, q, w, p, **info) -> Solution:
         """Evaluate the graph at unknowns ``z`` and package the result."""

@@ -66,6 +66,8 @@ The graph has extra outputs ``corner_positions`` (3 x N, the computed corners), 
 
 from __future__ import annotations
 
+import dataclasses
+import threading
 import time
 
 import casadi as ca
@@ -80,6 +82,25 @@ from .physics import distal_moment_error, distal_torsion_target, initial_state
 
 FORMULATIONS = ("shooting", "paper")
 SOLVERS = ("newton", "lyapunov")
+
+#: Order and pieces per section of a PCS model's coarse twin (``continuation_model``), on which
+#: the load continuation of a cold solve runs before the root is polished on the model
+#: (docs/solving.md). Order 2 at 2 pieces: over the 20 Table 4 configurations and the two
+#: COLD_HEAVY_ACTUATIONS of the tests under the Table 3 forces, its roots are stable in all 22 and
+#: within 1.7 % (of 1 + max|z|) of order 2 / 5 pieces', 4.6 % of order 1 / 10 pieces'. Order 4 at
+#: one piece (the same Jacobian cost) was tried first: 11 of its 22 roots had the other det sign
+#: (one piece per section is too coarse for the twisted, loaded sections) and 3-4 polishes moved
+#: more than ``max_polish_distance``.
+CONTINUATION_ORDER, CONTINUATION_PIECES_PER_SECTION = 2, 2
+#: Relative cost of one piece of each order in the generated shooting Jacobian (Table 2 robot,
+#: 2 derivative directions: about 10-30 us per piece per section at order 1, 1.2-1.9x that at
+#: order 2, 2.7-3.2x at order 4, on a shared 2-core machine). A model gets a twin only if its
+#: pieces cost ``TWIN_MIN_SAVING`` times the twin's: the twin's ramp takes about as many
+#: Jacobians as the model's own (about 26 against 37 for a cold solve under the Table 3 forces)
+#: and the polish another 5-7 of the model's, so a twin of about the model's cost saves nothing.
+PIECE_COST = {1: 1.0, 2: 1.5, 4: 3.0}
+TWIN_MIN_SAVING = 2.0
+_TWIN_LOCK = threading.Lock()
 
 
 class PCSModel(ShapeModel):
@@ -119,8 +140,16 @@ class PCSModel(ShapeModel):
         point_force_slots: int = 2,
         settings=None,
         samples_per_piece: int | None = None,
+        coarse_twin: bool = False,
     ):
         check_nodes_per_segment("pieces_per_section", pieces_per_section)
+        if not isinstance(coarse_twin, bool):
+            raise ValueError(f"coarse_twin must be True or False, got {coarse_twin!r}")
+        # Opt-in: on cold-start study configuration 71 (tests/studies/test_cold_starts.py) the
+        # twin's load path (order 2, 2 pieces) meets its folds elsewhere than the model's, and the
+        # polish lands on another stable, certified equilibrium 30 mm off the load path; the
+        # Cosserat twin was checked on 5 000 such configurations, this one on 22.
+        self.coarse_twin = coarse_twin
         if isinstance(order, bool) or order not in ORDERS:
             raise ValueError(f"order must be 1 (the paper's scheme), 2 (midpoint strain) or 4 (Gauss-point strains), "
                              f"got {order!r}")
@@ -148,6 +177,22 @@ class PCSModel(ShapeModel):
                 'solver="lyapunov" is the paper\'s internal loop on tau_0 with P fed back: it needs '
                 'formulation="paper"'
             )
+
+    @property
+    def continuation_model(self) -> "PCSModel | None":
+        """With ``coarse_twin=True`` (opt-in, see ``__init__``): the same robot and point-force slots at order ``CONTINUATION_ORDER`` with
+        ``CONTINUATION_PIECES_PER_SECTION`` pieces per section (built once), for the shooting formulation (its
+        unknowns do not depend on the order or the pieces; the paper formulation's corner
+        positions do: no twin) and only if this model's pieces cost ``TWIN_MIN_SAVING`` times the
+        twin's (``PIECE_COST``)."""
+        own = self.pieces_per_section * PIECE_COST[self.order]
+        twin = CONTINUATION_PIECES_PER_SECTION * PIECE_COST[CONTINUATION_ORDER]
+        if not self.coarse_twin or self.formulation != "shooting" or own < TWIN_MIN_SAVING * twin:
+            return None
+        with _TWIN_LOCK:
+            if "_continuation_model" not in self.__dict__:
+                self.__dict__["_continuation_model"] = PCSContinuationModel(self)
+        return self.__dict__["_continuation_model"]
 
     # --- sizes ---------------------------------------------------------------------------
     @property
@@ -299,3 +344,23 @@ class PCSModel(ShapeModel):
             iterations=result.iterations, strategy=result.strategy, solve_time_s=elapsed,
             actuation=actuation, loads=loads, **judged,
         )
+
+
+class PCSContinuationModel(PCSModel):
+    """A PCS model's coarse twin (``PCSModel.continuation_model``): the model's robot, point-force
+    slots and ``skip_empty_segments``, shooting formulation, at ``CONTINUATION_ORDER`` with
+    ``CONTINUATION_PIECES_PER_SECTION``, under its own name, so that its Functions and generated C
+    never share a name with the model's. (The solves use the model's settings:
+    ``ShapeModel.solver``, ``codegen.solve``.) It has no twin itself."""
+
+    name = "pcs_continuation"
+
+    def __init__(self, model: PCSModel):
+        self.skip_empty_segments = model.skip_empty_segments  # read while the graph is built
+        super().__init__(model.robot, pieces_per_section=CONTINUATION_PIECES_PER_SECTION, order=CONTINUATION_ORDER,
+                         point_force_slots=model.point_force_slots,
+                         settings=dataclasses.replace(model.settings, coarse_continuation=False))
+
+    @property
+    def continuation_model(self) -> None:
+        return None

@@ -75,6 +75,11 @@ class Solution:
     stability_margin: float = float("nan")
     """Smallest singular value of d residual / d z at the unknowns (-> 0 at a fold, where the
     robot snaps); nan if not computed, inf for a model without unknowns."""
+    certificate_margin: float = float("nan")
+    """The stability certificate's own measure (``numerics.certificate``): the smallest normalized
+    determinant of its free-end checks, <= 0 if it failed; nan if not computed."""
+    certificate_failure: str = ""
+    """Where and why the certificate failed (arc length in mm), empty if it passed or was not run."""
 
     def __post_init__(self):
         # converged=False vetoes a CONVERGED status (e.g. dataclasses.replace(s, converged=False));
@@ -89,7 +94,9 @@ class Solution:
 
     @property
     def reason(self) -> str:
-        """One line: why the solve ended (``status.reason``)."""
+        """One line: why the solve ended (``status.reason``; for UNSTABLE, where the certificate failed)."""
+        if self.status is SolveStatus.UNSTABLE and self.certificate_failure:
+            return f"{self.status.reason}: {self.certificate_failure}"
         return self.status.reason
 
     @property

@@ -32,10 +32,12 @@ def stability_margin(jacobian) -> float:
 
 
 def judge(jacobian_function, reference_sign: int, z, q, w, p, residual_ok: bool,
-          continuation_failed: bool = False) -> dict:
-    """{status, stable, stability_margin} of unknowns z of residual(z, q, w, p): the Jacobian
-    ``jacobian_function(z, q, w, p)`` at z gives the margin and the det sign; ``stable`` is
-    sign == ``reference_sign``; ``residual_ok``: z passed the solver's convergence rule;
+          continuation_failed: bool = False, certificate_function=None) -> dict:
+    """{status, stable, stability_margin[, certificate_margin, certificate_failure]} of unknowns z
+    of residual(z, q, w, p): the Jacobian ``jacobian_function(z, q, w, p)`` at z gives the margin
+    and the det sign; ``stable`` is sign == ``reference_sign`` and, with ``certificate_function``
+    ((z, q, w, p) -> ``numerics.certificate.Certificate`` or None), the root's certificate passed
+    (stable then means certified); ``residual_ok``: z passed the solver's convergence rule;
     ``continuation_failed``: a continuation ran and did not reach the real problem."""
     z = np.asarray(z, dtype=float).ravel()
     finite = bool(np.all(np.isfinite(z)))
@@ -45,6 +47,12 @@ def judge(jacobian_function, reference_sign: int, z, q, w, p, residual_ok: bool,
     else:
         margin, sign = (float("inf"), 1) if finite else (float("nan"), 0)
     stable = bool(sign == reference_sign)
+    extra = {}
+    if certificate_function is not None and finite and z.size and residual_ok:
+        certificate = certificate_function(z, q, w, p)
+        if certificate is not None:
+            stable = stable and not certificate.refuted
+            extra = {"certificate_margin": certificate.margin, "certificate_failure": certificate.failure}
     status = status_from_values(residual_ok=bool(residual_ok), finite=finite, sign_ok=stable,
                                 ramp_failed=bool(continuation_failed))
-    return {"status": status, "stable": stable, "stability_margin": float(margin)}
+    return {"status": status, "stable": stable, "stability_margin": float(margin), **extra}

@@ -50,8 +50,8 @@ _REASONS = {
     SolveStatus.CONVERGED: "converged: residual <= tolerance, finite, and det(dr/dz) has the stable sign",
     SolveStatus.ITERATION_LIMIT: "not converged: the residual is above the tolerance after the allowed iterations",
     SolveStatus.NON_FINITE: "not converged: the unknowns or the residual became NaN or infinite",
-    SolveStatus.UNSTABLE: "unstable: a root whose det(dr/dz) sign differs from the untwisted unloaded robot's "
-                          "(an unstable equilibrium or another branch)",
+    SolveStatus.UNSTABLE: "unstable: a root that fails the stability certificate (a conjugate point or an "
+                          "indefinite free end) or whose det(dr/dz) sign differs from the untwisted unloaded robot's",
     SolveStatus.BRANCH_CHANGED: "branch changed: the load ramp could not follow one branch to the full load "
                                 "(a fold, snap or fork on the load path)",
     SolveStatus.INVALID_INPUT: "invalid input: the inputs break a rule (see invalid_input_bits)",

@@ -1,7 +1,7 @@
 /* Pure C timing harness for a function of a ctr_casadi generated library (used by
  * `python -m ctr_casadi.bench`).
  *
- *   bench_harness LIB.so FUNCTION MODE INPUT.bin OUTPUT.bin REPEATS [wall|cpu]
+ *   bench_harness LIB.so FUNCTION MODE INPUT.bin OUTPUT.bin REPEATS [wall|cpu [TIMES.bin]]
  *
  * INPUT.bin: doubles; the first is the number of records S, then S records, each the
  * concatenation of all inputs of FUNCTION (nonzeros, CasADi order). MODE:
@@ -13,13 +13,19 @@
  *         the last two inputs (z0, J0) are replaced by the previous call's outputs 0 and 3 (z, J),
  *         from record 1 on (record 0 gives the starting z0 and J0, e.g. zeros);
  *   carry2 the same, but z0 is extrapolated linearly from the two previous calls,
- *         z0 = 2 z_{k-1} - z_{k-2} (from record 2 on; record 1 uses z_0).
+ *         z0 = 2 z_{k-1} - z_{k-2} (from record 2 on; record 1 uses z_0);
+ *   carry3 the same, extrapolated quadratically from the three previous calls,
+ *         z0 = 3 z_{k-1} - 3 z_{k-2} + z_{k-3} (from record 3 on; before, as carry2);
+ *   carrygood as carry, but (z0, J0) come from the latest call that converged (a controller that
+ *         keeps its last good state after a miss); before any converged, from the record.
  * The path is run REPEATS times; each call is timed with CLOCK_MONOTONIC ("wall", the default) or
  * CLOCK_THREAD_CPUTIME_ID ("cpu": the thread's CPU time, which other processes on shared, loaded
  * cores inflate less). OUTPUT.bin receives
- * the outputs (all, concatenated) of the last repetition, one record per call. Prints one JSON
- * line: median/mean/min microseconds per call, calls, and how many calls reported converged
- * (the output named "converged" > 0.5, else the last output) in the last repetition.
+ * the outputs (all, concatenated) of the last repetition, one record per call; TIMES.bin, if
+ * given, every call's time in microseconds (doubles, in call order: repetition by repetition).
+ * Prints one JSON line: median/mean/min, p99, p99.9 and max microseconds per call (the
+ * percentiles by the nearest-rank rule), calls, and how many calls reported converged (the output
+ * named "converged" > 0.5, else the last output) in the last repetition.
  */
 #define _POSIX_C_SOURCE 199309L
 #include <dlfcn.h>
@@ -59,16 +65,25 @@ static int compare(const void *a, const void *b) {
   return (x > y) - (x < y);
 }
 
+/* Index of the q-quantile of n sorted values by the nearest-rank rule: ceil(q n) - 1. */
+static long rank(long n, double q) {
+  long k = (long)(q * n);
+  if ((double)k < q * n) ++k;
+  return k < 1 ? 0 : k - 1;
+}
+
 int main(int argc, char **argv) {
-  if (argc != 7 && !(argc == 8 && (strcmp(argv[7], "wall") == 0 || strcmp(argv[7], "cpu") == 0))) {
-    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed|carry|carry2 INPUT.bin OUTPUT.bin REPEATS [wall|cpu]\n",
-            argv[0]);
+  if (argc < 7 || argc > 9 || (argc >= 8 && strcmp(argv[7], "wall") != 0 && strcmp(argv[7], "cpu") != 0)) {
+    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed|carry|carry2|carry3|carrygood INPUT.bin OUTPUT.bin REPEATS "
+            "[wall|cpu [TIMES.bin]]\n", argv[0]);
     return 2;
   }
-  clockid_t clock = argc == 8 && strcmp(argv[7], "cpu") == 0 ? CLOCK_THREAD_CPUTIME_ID : CLOCK_MONOTONIC;
+  clockid_t clock = argc >= 8 && strcmp(argv[7], "cpu") == 0 ? CLOCK_THREAD_CPUTIME_ID : CLOCK_MONOTONIC;
   const char *fname = argv[2], *mode = argv[3];
   int warm = strcmp(mode, "warm") == 0, repeats = atoi(argv[6]);
-  int carry = strcmp(mode, "carry") == 0 || strcmp(mode, "carry2") == 0, extrapolate = strcmp(mode, "carry2") == 0;
+  int extrapolate = strcmp(mode, "carry2") == 0 ? 1 : strcmp(mode, "carry3") == 0 ? 2 : 0;
+  int keep_good = strcmp(mode, "carrygood") == 0;
+  int carry = strcmp(mode, "carry") == 0 || extrapolate || keep_good;
   void *lib = dlopen(argv[1], RTLD_NOW);
   if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
   eval_t eval = (eval_t)symbol(lib, fname, "");
@@ -110,6 +125,7 @@ int main(int argc, char **argv) {
   long converged = 0;
   for (int rep = 0; rep < repeats; ++rep) {
     converged = 0;
+    long good = -1; /* the latest converged call of this repetition (carrygood) */
     for (long k = 0; k < S; ++k) {
       double *record = input + k * in_size, *out = output + k * out_size;
       for (casadi_int i = 0; i < n_in; ++i) arg[i] = record + in_off[i];
@@ -117,9 +133,13 @@ int main(int argc, char **argv) {
         memcpy(guess, output + (k - 1) * out_size + out_off[0], sizeof(double) * n_z);
         arg[n_in - 1] = guess;
       }
-      if (carry && k > 0) {
-        const double *previous = output + (k - 1) * out_size;
-        if (extrapolate && k > 1) {
+      if (carry && k > 0 && (!keep_good || good >= 0)) {
+        const double *previous = output + (keep_good ? good : k - 1) * out_size;
+        if (extrapolate == 2 && k > 2) {
+          const double *before = output + (k - 2) * out_size, *first = output + (k - 3) * out_size;
+          for (casadi_int i = 0; i < n_z; ++i)
+            guess[i] = 3.0 * previous[out_off[0] + i] - 3.0 * before[out_off[0] + i] + first[out_off[0] + i];
+        } else if (extrapolate && k > 1) {
           const double *before = output + (k - 2) * out_size;
           for (casadi_int i = 0; i < n_z; ++i) guess[i] = 2.0 * previous[out_off[0] + i] - before[out_off[0] + i];
         } else {
@@ -136,7 +156,7 @@ int main(int argc, char **argv) {
       clock_gettime(clock, &t1);
       if (status) { fprintf(stderr, "evaluation failed at record %ld\n", k); return 2; }
       times[rep * S + k] = (t1.tv_sec - t0.tv_sec) * 1e6 + (t1.tv_nsec - t0.tv_nsec) * 1e-3;
-      if (out[flag] > 0.5) ++converged;
+      if (out[flag] > 0.5) { ++converged; good = k; }
     }
   }
   FILE *g = fopen(argv[5], "wb");
@@ -144,12 +164,19 @@ int main(int argc, char **argv) {
   fwrite(output, sizeof(double), S * out_size, g);
   fclose(g);
   long n = S * repeats;
+  if (argc == 9) {
+    FILE *t = fopen(argv[8], "wb");
+    if (!t) { perror(argv[8]); return 2; }
+    fwrite(times, sizeof(double), n, t);
+    fclose(t);
+  }
   double sum = 0.0;
   for (long i = 0; i < n; ++i) sum += times[i];
   qsort(times, n, sizeof(double), compare);
   double median = n % 2 ? times[n / 2] : 0.5 * (times[n / 2 - 1] + times[n / 2]);
-  printf("{\"median_us\": %.4f, \"mean_us\": %.4f, \"min_us\": %.4f, \"calls\": %ld, \"converged\": %ld, \"records\": %ld}\n",
-         median, sum / n, times[0], n, converged, S);
+  printf("{\"median_us\": %.4f, \"mean_us\": %.4f, \"min_us\": %.4f, \"p99_us\": %.4f, \"p999_us\": %.4f, "
+         "\"max_us\": %.4f, \"calls\": %ld, \"converged\": %ld, \"records\": %ld}\n",
+         median, sum / n, times[0], times[rank(n, 0.99)], times[rank(n, 0.999)], times[n - 1], n, converged, S);
   ((release_t)symbol(lib, fname, "_release"))(mem);
   return 0;
 }

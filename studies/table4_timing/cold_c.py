@@ -1,9 +1,11 @@
-"""Cold generated Cosserat solves under the Table 3 forces: the load continuation on the model's
-coarse twin against the continuation on the model itself, over the Table 4 configurations.
+"""Cold generated Cosserat and PCS solves under the Table 3 forces: the load continuation on the
+model's coarse twin against the continuation on the model itself, over the Table 4 configurations.
 
-    python -m studies.table4_timing.cold_c [--quick] [--output DIR] [--count N] [--steps 12 40] [--repeats 3]
+    python -m studies.table4_timing.cold_c [--quick] [--output DIR] [--count N] [--steps 12 40]
+        [--pcs 1x10 2x5] [--repeats 3]
 
-Per model (Cosserat with ``--steps`` RK4 steps per segment, no point-force slots) two libraries
+Per model (Cosserat with ``--steps`` RK4 steps per segment, no point-force slots; PCS
+``ORDERxPIECES`` with ``--pcs``, the default two point-force slots as in Table 4) two libraries
 are generated: the default one (``CodegenSettings.coarse_continuation``: the ramp runs on the twin
 with 2 RK4 steps per segment and the root is polished on the model) and one with
 ``coarse_continuation=False`` (the ramp on the model itself). Each configuration is solved cold
@@ -31,11 +33,14 @@ NAME = "table4_timing"
 def _arguments(parser) -> None:
     parser.add_argument("--count", type=int, default=None, help="random configurations (default 50, quick 3)")
     parser.add_argument("--steps", type=int, nargs="+", default=None, help="RK4 steps per segment (default 12 40, quick 6)")
+    parser.add_argument("--pcs", nargs="+", default=None,
+                        help="PCS models ORDERxPIECES_PER_SECTION (default 1x10 2x5, quick none)")
     parser.add_argument("--repeats", type=int, default=None, help="cold solves per configuration and library (default 3, quick 1)")
 
 
-def timed_solves(generated, encoded, repeats: int) -> tuple[np.ndarray, list]:
-    """(best time per configuration [s], the first pass's (converged, status, tip) per configuration)."""
+def timed_solves(generated, encoded, repeats: int, all_times: bool = False) -> tuple[np.ndarray, list]:
+    """(best time per configuration [s] (``all_times``: every pass's), the first pass's
+    (converged, status, tip) per configuration)."""
     times, results = np.full((repeats, len(encoded)), np.inf), []
     for rep in range(repeats):
         for k, (q, w) in enumerate(encoded):
@@ -44,22 +49,28 @@ def timed_solves(generated, encoded, repeats: int) -> tuple[np.ndarray, list]:
             times[rep, k] = time.perf_counter() - start
             if rep == 0:
                 results.append((bool(out.converged), int(out.status), np.array(out.tip_position, dtype=float)))
-    return times.min(axis=0), results
+    return (times if all_times else times.min(axis=0)), results
 
 
-def compare(steps: int, configurations, repeats: int, progress: Progress) -> dict:
-    """One table row: the twin's library against the model-only one on ``configurations``."""
-    model = cc.CosseratModel(cc.presets.table2(), steps_per_segment=steps, point_force_slots=0)
+def compare(label: str, model, configurations, repeats: int, progress: Progress) -> dict:
+    """One table row: the twin's library against the model-only one on ``configurations``; the
+    two alternate configuration by configuration, so that a loaded machine slows both alike."""
     twin = codegen.generate(model, with_jacobians=False)
     own = codegen.generate(model, settings=CodegenSettings(coarse_continuation=False, with_jacobians=False))
     loads = cc.presets.table3_loads()
     encoded = [model.encode(actuation, loads)[:2] for actuation in configurations]
-    t_twin, r_twin = timed_solves(twin, encoded, repeats)
-    t_own, r_own = timed_solves(own, encoded, repeats)
-    progress.step(f"Cosserat-{steps}")
+    r_twin, r_own = [], []
+    t_twin, t_own = np.full((repeats, len(encoded)), np.inf), np.full((repeats, len(encoded)), np.inf)
+    for k, pair in enumerate(encoded):
+        for generated, times, results in ((twin, t_twin, r_twin), (own, t_own, r_own)):
+            passes, (result,) = timed_solves(generated, [pair], repeats, all_times=True)
+            times[:, k] = passes[:, 0]
+            results.append(result)
+    t_twin, t_own = t_twin.min(axis=0), t_own.min(axis=0)
+    progress.step(label)
     both = [(a[2], b[2]) for a, b in zip(r_twin, r_own) if a[0] and b[0]]
     return {
-        "model": f"Cosserat, {steps} RK4 steps/segment, 0 slots", "configurations": len(configurations),
+        "model": label, "configurations": len(configurations),
         "twin_median_ms": 1e3 * float(np.median(t_twin)), "twin_mean_ms": 1e3 * float(np.mean(t_twin)),
         "own_median_ms": 1e3 * float(np.median(t_own)), "own_mean_ms": 1e3 * float(np.mean(t_own)),
         "median_speedup": float(np.median(t_own) / np.median(t_twin)),
@@ -75,9 +86,17 @@ def main(argv=None) -> dict:
     steps = args.steps or ([6] if args.quick else [12, 40])
     repeats = args.repeats or (1 if args.quick else 3)
     configurations = random_table2_configurations(count, seed=args.seed)
-    progress = Progress(len(steps), "cold C", enabled=not args.no_progress)
-    rows = [compare(s, configurations, repeats, progress) for s in steps]
-    write_table(rows, args.output / "cold_c", title="Cold generated Cosserat solves under the Table 3 forces")
+    pcs = args.pcs if args.pcs is not None else ([] if args.quick else ["1x10", "2x5"])
+    robot = cc.presets.table2()
+    models = {f"Cosserat, {s} RK4 steps/segment, 0 slots": cc.CosseratModel(robot, steps_per_segment=s, point_force_slots=0)
+              for s in steps}
+    for spec in pcs:
+        order, pieces = (int(v) for v in spec.split("x"))
+        models[f"PCS order {order}, N={pieces}, 2 slots"] = cc.PCSModel(robot, pieces_per_section=pieces, order=order,
+                                                                           coarse_twin=True)
+    progress = Progress(len(models), "cold C", enabled=not args.no_progress)
+    rows = [compare(label, model, configurations, repeats, progress) for label, model in models.items()]
+    write_table(rows, args.output / "cold_c", title="Cold generated Cosserat and PCS solves under the Table 3 forces")
     summary = {"rows": rows, "environment": environment_note(), "repeats": repeats}
     path = args.output / "cold_c.json"  # beside the Table 4 study's own summary.json
     path.write_text(json.dumps(summary, indent=2, default=str))

@@ -107,16 +107,24 @@ def test_per_configuration_loads(model, chained):
 def test_rows_under_large_loads_are_solved_cold(model, chained):
     # The Table 3 forces (load number ~50): a neighbour's start may reach another equilibrium,
     # so these rows are not chained but solved as GeneratedModel.solve solves them.
-    Q = configurations(4, 8, model.robot)
+    Q = configurations(32, 8, model.robot)
     loads = cc.presets.table3_loads()
     assert min(model.load_number(cc.Actuation.from_q(q), loads) for q in Q) > ChainSettings().max_load_number
     result = solve_batch(chained, Q, loads)
-    assert result.method == "chain" and (result.stage == -1).all() and result.timings["not_chained"] == 4
+    assert result.method == "chain" and (result.stage == -1).all() and result.timings["not_chained"] == 32
     one_by_one = solve_batch(chained, Q, loads, guesses=np.zeros(model.n_unknowns))
     np.testing.assert_array_equal(result.tip_position, one_by_one.tip_position)
     np.testing.assert_array_equal(result.converged, one_by_one.converged)
+    assert result.converged.all()
+    # The risk that max_load_number guards against: chained anyway, every row converges from its
+    # neighbour's root, and some land on another equilibrium than their cold solve (measured:
+    # 2 of these 32 rows, 55 and 123 mm away), reported converged all the same.
     forced = solve_batch(chained, Q, loads, chain=ChainSettings(max_load_number=float("inf")))
-    assert (forced.stage >= 0).all()
+    assert (forced.stage >= 0).all() and forced.converged.all()
+    gap = np.linalg.norm(forced.tip_position - result.tip_position, axis=1)
+    elsewhere = gap > 1e-2
+    assert 1 <= elsewhere.sum() < len(Q), gap
+    assert (gap[~elsewhere] <= 1e-9).all()  # the other rows: the cold solves' roots
 
 
 def test_compiled_and_vm_batches_agree(model, chained):

@@ -24,3 +24,9 @@ def test_quick_benchmark_writes_its_table(tmp_path, tmp_path_factory):
         if kind == "time":
             assert lines[label].rstrip(" |").endswith("x)"), key
     assert "| C warm step converged | 4/4 |" in table
+    # the latency tail: a 300-step random walk, C (wall and CPU clock) and model.solve, and the costs
+    tail = table.split("## Latency tail", 1)[1]
+    for runner in ("C warm step, default, wall", "C warm step, default, cpu", "model.solve warm (Python)"):
+        row = [line for line in tail.splitlines() if line.startswith(f"| Table 2 | Cosserat, 4 steps | {runner} |")]
+        assert len(row) == 1 and "| 300/300 |" in row[0], runner
+    assert any(line.startswith("| Cosserat, 4 steps | ") for line in tail.splitlines())

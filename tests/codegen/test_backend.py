@@ -50,9 +50,17 @@ def vm_solution(model, actuation, loads, guess=None):
         return model.solve(actuation, loads, guess=guess)
 
 
+def vm_strategy_of_a_cold_table3_solve(model) -> str:
+    """The strategy a cold VM solve of ``path(1)[0]`` under the Table 3 loads must report: their
+    load number (~50) is above ``cold_start_load_number``, so the VM follows the load from the
+    unloaded robot (numerics.newton), never tries direct Newton first."""
+    assert model.load_number(path(1)[0], LOADS) > model.settings.cold_start_load_number
+    return "load-continuation"
+
+
 def test_the_suite_runs_the_vm_and_the_env_chooses(monkeypatch, model):
     assert backend.resolved_backend() == "vm"
-    assert model.solve(path(1)[0], LOADS).strategy in ("newton", "load-continuation")
+    assert model.solve(path(1)[0], LOADS).strategy == vm_strategy_of_a_cold_table3_solve(model)
     previous = backend.backend_settings()
     try:
         for value in ("auto", "c", "vm"):
@@ -193,7 +201,7 @@ def test_no_compiler_means_the_vm_with_one_warning(model, monkeypatch, build_dir
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             for m in (other, other, cc.CosseratModel(cc.presets.table2(), steps_per_segment=2)):
-                assert m.solve(path(1)[0], LOADS).strategy in ("newton", "load-continuation")
+                assert m.solve(path(1)[0], LOADS).strategy == vm_strategy_of_a_cold_table3_solve(m)
         assert len([w for w in caught if "no C compiler found" in str(w.message)]) == 1
         backend.configure(backend="c", build_dir=str(build_dir))
         with pytest.raises(RuntimeError, match="no C compiler found"):
@@ -207,7 +215,9 @@ def test_a_failed_compiled_solve_is_rescued_in_the_vm(model, compiled, monkeypat
     failed = served.generated.solve(path(1)[0], LOADS)
     failed.converged = False
     monkeypatch.setattr(type(served), "solve", lambda self, *args: failed)
-    assert model.solve(path(1)[0], LOADS).strategy in ("newton", "load-continuation")
+    rescued = model.solve(path(1)[0], LOADS)
+    assert rescued.strategy == vm_strategy_of_a_cold_table3_solve(model) and rescued.converged  # the VM's solve
+    np.testing.assert_allclose(rescued.tip_position, vm_solution(model, path(1)[0], LOADS).tip_position, rtol=0, atol=0)
     backend.configure(backend.backend_settings(), rescue_in_vm=False)
     assert model.solve(path(1)[0], LOADS) is failed
 

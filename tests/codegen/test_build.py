@@ -17,9 +17,9 @@ from ctr_casadi.codegen.build import BUILD_INFO, Build, publish, read_build
 
 from ..conftest import SAME_ROOT
 
-from .processes import run_at_once
+from .processes import RACE_PRELUDE, assert_overlapped, run_at_once
 
-GENERATE = """
+GENERATE = RACE_PRELUDE + """
 import json, sys
 import ctr_casadi as cc
 model = cc.PCSModel(cc.presets.table2(), pieces_per_section=2, point_force_slots=0)
@@ -28,13 +28,17 @@ generated = cc.codegen.generate(model, out_dir=sys.argv[1], with_jacobians=False
                                 cflags=("-O0", "-fPIC", "-shared"))
 solution = generated.solve(cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06)))
 print(json.dumps({"directory": str(generated.directory), "rebuilt": generated.rebuilt,
-                  "converged": bool(solution.converged)}))
+                  "converged": bool(solution.converged), "compiles": COMPILES}))
 """
 
 
 def test_two_processes_generating_at_once_leave_one_build(tmp_path):
     out = tmp_path / "builds"
-    results = run_at_once(GENERATE, str(out))
+    (tmp_path / "barrier").mkdir()
+    results = run_at_once(GENERATE, str(out), barrier=tmp_path / "barrier")
+    # both built the library, at the same time: the race happened
+    assert [len(r["compiles"]) for r in results] == [1, 1]
+    assert_overlapped([r["compiles"][0] for r in results])
     assert all(r["converged"] for r in results)
     folders = sorted(p.name for p in out.iterdir())
     assert len(folders) == 1, folders  # no temporary or second folder left behind

@@ -314,10 +314,10 @@ def det_sign(model, z, q, w, p) -> float:
 def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
     # One of the Table 4 study's random configurations: a 1-stage ramp (unloaded, then the full
     # Table 3 forces in one fast_newton solve) reaches a root (residual <= tol) on ANOTHER
-    # equilibrium than the Python continuation (tip ~56 mm away, det sign of the shooting Jacobian
+    # equilibrium than the Python continuation (tip ~75 mm away, det sign of the shooting Jacobian
     # flipped). The branch check must not call that converged; with 8 stages the ramp follows the
     # branch and agrees with Python.
-    actuation = COLD_HEAVY_ACTUATIONS[1]
+    actuation = COLD_HEAVY_ACTUATIONS[0]
     loads = cc.presets.table3_loads()
     python = model.solve(actuation, loads)
     assert python.converged
@@ -327,9 +327,12 @@ def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
     named = dict(zip(jump.name_out(), jump.call([q, w, p, z0])))
     assert float(named["load_continuation"]) == 1.0
     tip_gap = np.linalg.norm(np.asarray(named["tip_position"]).ravel() - python.tip_position)
-    if float(named["residual_norm"]) <= 1e-9 and tip_gap > 1e-6:  # the jump this test is about
-        assert det_sign(model, named["z"], q, w, p) != det_sign(model, python.unknowns, q, w, p)
-    assert float(named["converged"]) == 0.0 or tip_gap <= 1e-9
+    # the jump this test is about happens: a root, elsewhere, with the other det sign ...
+    assert float(named["residual_norm"]) <= 1e-9 and tip_gap > 1e-2
+    assert det_sign(model, named["z"], q, w, p) == -det_sign(model, python.unknowns, q, w, p) == -model.reference_det_sign
+    # ... and it is not called converged
+    assert float(named["converged"]) == 0.0
+    assert int(float(named["status"])) in (cc.SolveStatus.UNSTABLE, cc.SolveStatus.BRANCH_CHANGED)
     ramp = solve_functions(model, CodegenSettings())["solve"]
     named = dict(zip(ramp.name_out(), ramp.call([q, w, p, z0])))
     assert float(named["converged"]) == 1.0
@@ -380,13 +383,20 @@ def test_fallback_is_the_python_continuation(model, stages):
     assert fallbacks >= 2
 
 
-@pytest.mark.parametrize("actuation", ACTUATIONS[-1:] + [COLD_HEAVY_ACTUATIONS[0]])
-def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2, actuation):
-    # The generated fallback ramps the load on the coarse twin (Cosserat-2) and polishes on the
-    # model; it must land on the root of the ramp on the model itself, with its status, and so
-    # must its own fallback (every polish refused: max_polish_distance tiny). The VM evaluates
-    # the same solve Functions as the C.
-    model = cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0)
+TWIN_MODELS = {
+    "cosserat": lambda robot: cc.CosseratModel(robot, steps_per_segment=8, point_force_slots=0),
+    "pcs": lambda robot: cc.PCSModel(robot, pieces_per_section=5, order=2, point_force_slots=0, coarse_twin=True),
+}
+
+
+@pytest.mark.parametrize("kind, actuation", [("cosserat", a) for a in ACTUATIONS[-1:] + [COLD_HEAVY_ACTUATIONS[0]]]
+                         + [("pcs", a) for a in COLD_HEAVY_ACTUATIONS])
+def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2, kind, actuation):
+    # The generated fallback ramps the load on the coarse twin (Cosserat-2; PCS order 2 at 2
+    # pieces) and polishes on the model; it must land on the root of the ramp on the model itself,
+    # with its status, and so must its own fallback (every polish refused: max_polish_distance
+    # tiny). The VM evaluates the same solve Functions as the C.
+    model = TWIN_MODELS[kind](table2)
     assert model.continuation_model is not None
     loads = cc.presets.table3_loads()
     q, w, p = model.encode(actuation, loads)
@@ -409,6 +419,7 @@ def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2,
                                    atol=1e-10 * max(1.0, np.abs(own).max()))
     with cc.codegen.backend.using("vm"):
         python = model.solve(actuation, loads)
+    assert python.status is cc.SolveStatus.CONVERGED
     np.testing.assert_allclose(np.asarray(results["twin"]["tip_position"]).ravel(), python.tip_position, atol=1e-10)
 
 

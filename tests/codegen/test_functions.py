@@ -10,7 +10,7 @@ import pytest
 from ctr_casadi.codegen import functions as compiled_functions
 from ctr_casadi.codegen.functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 
-from .processes import run_at_once
+from .processes import RACE_PRELUDE, assert_overlapped, run_at_once
 
 
 def probe_functions() -> dict:
@@ -76,7 +76,7 @@ def test_names_must_be_c_identifiers():
         compile_functions("lib", {"no good": probe_functions()["value"]}, FunctionBuildSettings(backend="vm"))
 
 
-BUILD = """
+BUILD = RACE_PRELUDE + """
 import json, sys
 import casadi as ca
 from ctr_casadi.codegen.functions import FunctionBuildSettings, compile_functions
@@ -84,14 +84,19 @@ x = ca.MX.sym("x", 2)
 built = compile_functions("race", {"f": ca.Function("f", [x], [ca.exp(x) * x[1]])},
                           FunctionBuildSettings(build_dir=sys.argv[1], optimization="-O0"))
 print(json.dumps({"directory": str(built.build.directory), "rebuilt": built.rebuilt,
-                  "value": float(built.functions["f"]([0.5, 2.0])[0])}))
+                  "value": float(built.functions["f"]([0.5, 2.0])[0]), "compiles": COMPILES}))
 """
 
 
 def test_two_processes_compiling_at_once_leave_one_build(tmp_path):
     if FunctionBuildSettings().resolved_compiler() is None:
         pytest.skip("no C compiler")
-    results = run_at_once(BUILD, str(tmp_path))
-    assert len(list(tmp_path.iterdir())) == 1 and len({r["directory"] for r in results}) == 1
+    out, barrier = tmp_path / "builds", tmp_path / "barrier"
+    barrier.mkdir()
+    results = run_at_once(BUILD, str(out), barrier=barrier)
+    # both compiled the library, at the same time: the race happened
+    assert [len(r["compiles"]) for r in results] == [1, 1]
+    assert_overlapped([r["compiles"][0] for r in results])
+    assert len(list(out.iterdir())) == 1 and len({r["directory"] for r in results}) == 1
     assert sorted(r["rebuilt"] for r in results) == [False, True]  # one published, one reused
     assert all(r["value"] == pytest.approx(np.exp(0.5) * 2.0) for r in results)

@@ -92,9 +92,13 @@ def test_compiled_warm_solve_defers_its_margin(table2, demo_actuation, table3_lo
         warm = model.solve(demo_actuation, table3_loads, guess=cold.unknowns)
         assert warm.strategy.startswith("warm-step") and "_margin" in warm.__dict__  # deferred
         assert warm.status is cc.SolveStatus.CONVERGED and warm.stable is True
-        assert warm.stability_margin == pytest.approx(model.stability_margin(warm), rel=1e-9)
-        assert pickle.loads(pickle.dumps(warm)).stability_margin == warm.stability_margin
-    assert cold.stable is True and cold.stability_margin > 0
+        margin = warm.stability_margin
+        assert pickle.loads(pickle.dumps(warm)).stability_margin == margin
+    # Independently: numpy's SVD and det of the shooting Jacobian evaluated in CasADi's VM at each root.
+    for solution in (cold, warm):
+        jacobian = np.asarray(model.shooting_jacobian_function(solution.unknowns, *model.encode(demo_actuation, table3_loads)))
+        assert solution.stability_margin == pytest.approx(np.linalg.svd(jacobian, compute_uv=False).min(), rel=1e-9)
+        assert np.sign(np.linalg.det(jacobian)) == model.reference_det_sign and solution.stable is True
 
 
 def test_status_defines_list_every_code():

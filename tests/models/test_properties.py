@@ -6,6 +6,7 @@ applied point loads (global equilibrium of the exposed robot, ``references.base_
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import ctr_casadi as cc
@@ -64,26 +65,41 @@ def _model(kind: str, robot):
     return cc.CosseratModel(robot, steps_per_segment=4, point_force_slots=0)
 
 
-@PROPERTY_SETTINGS
-@given(data=st.data(), kind=st.sampled_from(["pcs", "cosserat"]))
-def test_random_robots_solve_finite_and_in_balance(data, kind):
+#: Of a property run's examples, at least this fraction must converge (for each model), else the
+#: checks on converged solutions were hardly exercised (measured in the VM over 30 random runs:
+#: 7 to 12 of the 12 examples converged, for PCS and for Cosserat alike).
+MIN_CONVERGED_FRACTION = 1 / 3
+
+
+@pytest.mark.parametrize("kind", ["pcs", "cosserat"])
+def test_random_robots_solve_finite_and_in_balance(kind):
     """PCS pieces are exact arcs, so its base moment balances the loads to rounding; Cosserat's
     RK4 carries the moment with an O(h^4) error (1.8e-8 of |M| at 4 steps per segment, 1e-12 at
-    40, on a 4-tube example), so there only a finite converged shape is required."""
-    robot = data.draw(nested_robots())
-    actuation = data.draw(valid_actuations(robot))
-    loads = data.draw(point_loads(robot.n_tubes))
-    model = _model(kind, robot)
-    sol = model.solve(actuation, loads)
-    assert isinstance(sol.converged, bool)
-    status = getattr(sol, "status", None)
-    assert status is None or sol.converged == (status.name == "CONVERGED")
-    if sol.converged:
-        for array in (sol.tip_position, sol.tip_rotation, sol.backbone, sol.unknowns, sol.torsion):
-            assert np.all(np.isfinite(array))
-        if kind == "pcs":
-            error, bound = base_moment_balance(model, sol, robot, actuation, loads)
-            assert error <= bound
+    40, on a 4-tube example), so there only a finite converged shape is required. The checks hold
+    on converged solves only, so enough of the examples must converge (``MIN_CONVERGED_FRACTION``)."""
+    solved = []
+
+    @PROPERTY_SETTINGS
+    @given(data=st.data())
+    def check(data):
+        robot = data.draw(nested_robots())
+        actuation = data.draw(valid_actuations(robot))
+        loads = data.draw(point_loads(robot.n_tubes))
+        model = _model(kind, robot)
+        sol = model.solve(actuation, loads)
+        assert isinstance(sol.converged, bool)
+        assert sol.converged == (sol.status is cc.SolveStatus.CONVERGED)
+        solved.append(sol.converged)
+        if sol.converged:
+            for array in (sol.tip_position, sol.tip_rotation, sol.backbone, sol.unknowns, sol.torsion):
+                assert np.all(np.isfinite(array))
+            if kind == "pcs":
+                error, bound = base_moment_balance(model, sol, robot, actuation, loads)
+                assert error <= bound
+
+    check()
+    assert len(solved) >= PROPERTY_SETTINGS.max_examples // 2, f"{len(solved)} examples ran"
+    assert sum(solved) >= MIN_CONVERGED_FRACTION * len(solved), f"{kind}: {sum(solved)} of {len(solved)} converged"
 
 
 @PROPERTY_SETTINGS

@@ -38,7 +38,10 @@ def test_solution_reports_status_reason_and_stability(table2, demo_actuation, ta
     solution = model.solve(demo_actuation, table3_loads)
     assert solution.status is cc.SolveStatus.CONVERGED and solution.converged
     assert solution.stable is True and solution.reason == cc.SolveStatus.CONVERGED.reason
-    assert solution.stability_margin == pytest.approx(model.stability_margin(solution), rel=1e-12)
+    # the margin is the smallest singular value of the shooting Jacobian (numpy's SVD, not the model's)
+    jacobian = np.asarray(model.shooting_jacobian_function(solution.unknowns, *model.encode(demo_actuation, table3_loads)))
+    assert solution.stability_margin == pytest.approx(np.linalg.svd(jacobian, compute_uv=False).min(), rel=1e-12)
+    assert 0 < solution.stability_margin < np.linalg.svd(jacobian, compute_uv=False).max()  # not a norm
     summary = solution.to_dict()
     assert summary["status"] == "CONVERGED" and summary["stable"] is True
 

@@ -115,14 +115,22 @@ def test_load_continuation_through_a_fast_stretch_of_the_path(table5):
     assert model.stability(loaded)[1] == model.stability(unloaded)[1]
 
 
+TWIN_MODELS = {  # a model with a coarse twin: Cosserat-8 (twin: 2 RK4 steps), PCS o2/5 (twin: o2/2, opt-in)
+    "cosserat": lambda robot, settings: cc.CosseratModel(robot, steps_per_segment=8, point_force_slots=0,
+                                                         settings=settings),
+    "pcs": lambda robot, settings: cc.PCSModel(robot, pieces_per_section=5, order=2, point_force_slots=0,
+                                               coarse_twin=True, settings=settings),
+}
+
+
+@pytest.mark.parametrize("kind", TWIN_MODELS)
 @pytest.mark.parametrize("actuation", COLD_HEAVY_ACTUATIONS)
-def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table3_loads, actuation):
+def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table3_loads, actuation, kind):
     """A cold solve under the Table 3 forces follows the load on the coarse twin and polishes on
     the model: the same root as following the load on the model itself; a polish that does not
     count (here: every polish, ``max_polish_distance`` tiny) falls back to the model's own path."""
     def model_with(**settings):
-        return cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0,
-                                settings=cc.SolverSettings(**settings))
+        return TWIN_MODELS[kind](table2, cc.SolverSettings(**settings))
     def solved_counting_paths(model):
         """The cold solve, and how often the load was followed on the twin / on the model."""
         paths = {"twin": 0, "model": 0}
@@ -138,7 +146,7 @@ def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table
         own = model_with(coarse_continuation=False).solve(actuation, table3_loads)
         fallback, fallback_paths = solved_counting_paths(model_with(max_polish_distance=1e-12))
     assert twin.converged and own.converged and fallback.converged
-    assert twin.strategy == own.strategy == "load-continuation"
+    assert twin.strategy == own.strategy == fallback.strategy == "load-continuation"
     np.testing.assert_allclose(twin.tip_position, own.tip_position, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fallback.tip_position, own.tip_position, rtol=0, atol=1e-10)
     assert twin_paths == {"twin": 1, "model": 0}  # the twin's polish counted

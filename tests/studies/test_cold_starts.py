@@ -31,10 +31,15 @@ def test_quick_run(tmp_path):
     for row in rows:  # every solve is classified, every failure by a status or a named check
         assert row["python_outcome"] in OUTCOMES - {"CONVERGED"} and row["c_outcome"] in OUTCOMES - {"CONVERGED"}
         assert row["fine_path"] in {"ok", "unloaded-failed", "step-failed", "re-solved", "fold"}
+    # The quick run's configurations (seeded) are all solved on their load path, in Python and in C
+    # (measured: 26 of 26 "ok" on both); a failure class showing up here is a change to look at.
+    assert len(rows) == 26
+    assert [(r["python_outcome"], r["c_outcome"]) for r in rows] == [("ok", "ok")] * len(rows)
     for entry in summary["table"]:
-        assert entry["configurations"] == summary["counts_per_robot"][entry["model"]]
-        # where both converge, Python and C solved the same graph to the same root
-        assert entry["both_converged"] == 0 or entry["max_tip_python_c_m"] <= 1e-9
+        assert entry["configurations"] == summary["counts_per_robot"][entry["model"]] >= 3
+        # both converged everywhere, to the same root: Python and C solved the same graph
+        assert entry["both_converged"] == entry["configurations"]
+        assert entry["max_tip_python_c_m"] <= 1e-9
     assert len(summary["walks"]) == 2
     for walk in summary["walks"]:
         # every step converged or was flagged, and no branch switch went unflagged

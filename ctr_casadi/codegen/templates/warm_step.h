@@ -1,9 +1,13 @@
 /* Controller step that carries the shooting Jacobian J (N_Z x N_Z, column-major) from call to
    call: chord (Broyden-updated) steps with J_guess first, then with a fresh Jacobian, then the
-   full solve; pass the returned J_out (and z_out) to the next call. On the first call pass
+   full solve (none when generated with warm_step_full_solve=False: see the bound below); pass
+   the returned J_out (and z_out) to the next call. On the first call pass
    J_guess = zeros: it only costs the fallback. stage (0, 1, 2) says which ran. Outputs must not
    alias inputs (CasADi reads inputs while writing outputs). ALWAYS check *converged (or *status:
    ${PREFIX}_STATUS_*; invalid_input_bits: ${PREFIX}_INVALID_*). */
+${warm_bound_comment}
+#define ${PREFIX}_WARM_STEP_MAX_RESIDUALS ${warm_max_residuals}
+#define ${PREFIX}_WARM_STEP_MAX_JACOBIANS ${warm_max_jacobians}
 static inline int ${prefix}_warm_step_call(${prefix}_workspace *ws, const double *q, const double *w,
     ${p_arg}const double *z_guess, const double *J_guess, double *z_out, double *tip_position,
     double *tip_rotation, double *J_out, double *residual_norm, double *chord_steps, double *stage,
