@@ -83,8 +83,11 @@ def report(sol, args, title: str, robot=None, compare=()) -> int:
         print(f"{title}")
         print(f"  model          {sol.model}")
         print(f"  tip position   ({x:.4f}, {y:.4f}, {z:.4f}) mm")
-        print(f"  converged      {sol.converged} (residual {sol.residual_norm:.2e}, "
-              f"{sol.iterations} Newton iterations, strategy {sol.strategy})")
+        # The generated cold solve (fast_newton) does not count its iterations: it reports -1.
+        iterations = (f"{sol.iterations} Newton iterations" if sol.iterations >= 0
+                      else "iterations not counted by the generated solve")
+        print(f"  converged      {sol.converged} (residual {sol.residual_norm:.2e}, {iterations}, "
+              f"strategy {sol.strategy})")
         print(f"  status         {sol.status.name}: {sol.reason}")
         if sol.stable is not None:
             print(f"  stable         {sol.stable} (stability margin {sol.stability_margin:.3g})")
@@ -250,7 +253,8 @@ def run_path(args) -> int:
     failed = [step.index for step in result.steps if not step.solution.converged]
     print(
         f"{label}: {len(result)} steps, model {result.model}, "
-        f"{len(result) - len(failed)} converged, {int(result.iterations.sum())} Newton iterations, "
+        f"{len(result) - len(failed)} converged, {int(result.iterations[result.iterations >= 0].sum())} Newton "
+        f"iterations{' (of the steps that count them)' if (result.iterations < 0).any() else ''}, "
         f"snaps at steps {result.snaps if result.snaps else 'none'}"
     )
     for path in written:
