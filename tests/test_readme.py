@@ -85,3 +85,22 @@ def test_block_runs_as_written(page, index, block, tmp_path, monkeypatch):
     for k, documented in documented_outputs(block):
         problem = output_mismatch(documented, lines[k])
         assert problem is None, f"{page} block {index}, print {k}: documented '{documented}', printed '{lines[k]}': {problem}"
+
+
+@pytest.mark.slow
+def test_the_readme_command_on_a_lab_robot_file_runs(tmp_path):
+    """The README's second example: `ctr-casadi solve` on examples/robots/lab_2tube.toml prints one
+    JSON object of a converged solve (the suite's VM backend, as every CLI test here)."""
+    import json
+    import subprocess
+    import sys
+
+    block = next(b for b in re.findall(r"^```bash\n(.*?)^```", (ROOT / "README.md").read_text(), flags=re.S | re.M)
+                 if "lab_2tube.toml" in b)
+    command = block.replace("\\\n", " ").split()
+    assert command[0] == "ctr-casadi"
+    done = subprocess.run([sys.executable, "-m", "ctr_casadi.cli", *command[1:]], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result["converged"] and result["status"] == "CONVERGED" and len(result["tip_position"]) == 3
