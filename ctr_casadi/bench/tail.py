@@ -79,8 +79,8 @@ def tail_cells(times_us: np.ndarray, stages: np.ndarray) -> dict:
 
 def _counts(stages: np.ndarray) -> str:
     text = "/".join(str(int((stages == s).sum())) for s in range(3))
-    failed = int((stages < 0).sum())
-    return text + (f" (+{failed} failed)" if failed else "")
+    cold, failed = int((stages == 3).sum()), int((stages < 0).sum())
+    return text + (f" (+{cold} cold, stage 3)" if cold else "") + (f" (+{failed} failed)" if failed else "")
 
 
 def evaluation_cells(stages: np.ndarray, chord_steps: np.ndarray, settings: CodegenSettings) -> dict:
@@ -199,8 +199,8 @@ def tail_table(rows: list[dict], cost_rows: list[dict], walk: WalkSettings, cost
     lines = [f"Random actuator walks of {walk.steps} steps (Gaussian increments, {walk.alpha_step} rad and "
              f"{walk.beta_step * 1e3:g} mm standard deviation per joint and step, seed {walk.seed}); per-step "
              "times [us] (C rows: wall = CLOCK_MONOTONIC, preemption included; cpu = the thread's CPU time); "
-             "stages: 0 chord with the carried J, 1 fresh Jacobian, 2 full solve (-1 failed); residuals per step "
-             "over the stage 0/1 steps; load: the 1-min load average before -> after.", "",
+             "stages: 0 chord with the carried J, 1 fresh Jacobian, 2 full solve, 3 cold solve (-1 failed); "
+             "residuals per step over the stage 0/1 steps; load: the 1-min load average before -> after.", "",
              "| robot | model | runner | " + " | ".join(k for k, _ in TAIL_COLUMNS) + " |",
              "|---|---|---|" + "---|" * len(TAIL_COLUMNS)]
     lines += [f"| {r['robot']} | {r['model']} | {r['runner']} | "

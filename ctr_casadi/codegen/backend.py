@@ -27,6 +27,10 @@ cache or builds it -- 10-70 s once, announced by one line on stderr saying where
   (``ModelLibrary.warm_solve`` says which): the stability certificate on the Jacobi fields of
   ``<name>_states_jacobian`` (the numpy part of ``numerics.certificate`` in Python): a root that
   fails it is UNSTABLE, as in the VM.
+* a guessed solve (warm step or generated solve) whose root is UNSTABLE is solved again without
+  the guess (``models.cold_resolve``: strategy "cold-resolve+fast-newton..."), except where the
+  cold solve is what ran: a generated solve from an all-zero guess (the C takes it as the cold
+  start: that ABI rule stays) or a warm step whose answer is its cold stage.
 
 A compiled solve that does not converge is solved again in the VM (``rescue_in_vm``, on by
 default: the VM's continuation also ramps the tube rotations), so the compiled backend converges
@@ -48,6 +52,7 @@ import numpy as np
 from ..description.validation import flag, one_of, optional, setting, validate_fields
 from ..models import backends
 from ..models.base import ShapeModel
+from ..models.cold_resolve import cold_resolved
 from ..numerics.stability import det_sign, stability_margin
 from ..numerics.status import SolveStatus
 from .announce import announce_build
@@ -212,16 +217,28 @@ class CompiledBackend:
         library = self.library(model)
         if library is None:
             return None
-        if guess is not None and robot is None and library.warm:
+        warm = guess is not None and robot is None and library.warm
+        solution = self._solve_judged(model, library, actuation, loads, guess, robot, warm)
+        # A guess never buys an unstable root (models.cold_resolve): solved again on the cold path,
+        # unless that is what ran (the generated solve takes an all-zero guess as a cold start).
+        if solution is not None and solution.status is SolveStatus.UNSTABLE and guess is not None and not (
+                library.local.cold_ran if warm else not np.any(np.asarray(guess, dtype=float))):
+            cold = self._solve_judged(model, library, actuation, loads, None, robot, False)
+            solution = solution if cold is None else cold_resolved(solution, cold)
+        if solution is None or not solution.converged and backend_settings().rescue_in_vm:
+            return None  # ShapeModel.solve goes on in the VM
+        return solution
+
+    def _solve_judged(self, model, library, actuation, loads, guess, robot, warm: bool):
+        """One warm step (``warm``) or generated solve, judged (``_judge``), or None."""
+        if warm:
             solution = library.warm_solve(actuation, loads, guess)  # a converged one judged by the step
             if solution.status is SolveStatus.UNSTABLE:
                 self._judge(model, solution, robot)
-        else:
-            solution = library.solve(actuation, loads, guess, robot)
-            if solution is not None:
-                self._judge(model, solution, robot)
-        if solution is None or not solution.converged and backend_settings().rescue_in_vm:
-            return None  # ShapeModel.solve goes on in the VM
+            return solution
+        solution = library.solve(actuation, loads, guess, robot)
+        if solution is not None:
+            self._judge(model, solution, robot)
         return solution
 
     def _judge(self, model, solution, robot) -> None:

@@ -62,7 +62,7 @@ def batch_chain_function(model: ShapeModel, settings: CodegenSettings) -> ca.Fun
 
     Outputs per configuration k (column k, or columns 3k..3k+2 of ``tip_rotation``): what the
     warm step returns there (``warm_step_function`` with ``batch_chord_iterations`` chord steps
-    per stage): z, tip pose, max-abs residual, stage (0, 1, 2), chord steps, converged. A
+    per stage): z, tip pose, max-abs residual, stage (0-3), chord steps, converged. A
     configuration whose load number (``ShapeModel.load_number_function``) exceeds
     ``max_load_number`` is skipped: stage -1, not converged, the carry passed on unchanged (under
     large loads several equilibria exist, and a neighbour's start can reach another one than a

@@ -119,8 +119,8 @@ def _warm_step_bound(settings: CodegenSettings) -> dict:
     bound = warm_step_bound(settings)
     chord = settings.warm_chord_iterations
     if bound is None:
-        note = ("-1: no bound here, the full-solve fallback (stage 2: fast_newton, then the load ramp) is on; "
-                "generate with warm_step_full_solve=False for one.")
+        note = ("-1: no bound here, the full-solve fallback (stage 2: fast_newton, then the load ramp; stage 3: the "
+                "same from z = 0) is on; generate with warm_step_full_solve=False for one.")
         counts = (-1, -1)
     else:
         note = (f"at most 2 chord stages x ({chord} chord steps + 1) residuals and 1 fresh Jacobian: no full-solve "

@@ -26,7 +26,7 @@ from .stepper import _STATUS_BY_VALUE
 
 
 #: ``Solution.strategy`` of a converged warm step, by stage.
-STRATEGIES = ("warm-step-0", "warm-step-1", "warm-step-2")
+STRATEGIES = ("warm-step-0", "warm-step-1", "warm-step-2", "warm-step-3")
 
 
 class FastInputs:
@@ -117,7 +117,10 @@ class ModelLibrary:
         if not chained:
             stepper.reset(self.model._check_guess(guess))
         (z, tip_position, tip_rotation, _), (_, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
-        status = _STATUS_BY_VALUE[int(status[0])]
+        status, last = _STATUS_BY_VALUE[int(status[0])], int(stage[0])
+        # whether the step's answer is the cold solve's (stage 3: codegen.warm_step; stage 2 from an
+        # all-zero guess, which the generated solve takes as the cold start): read by the backend
+        self.local.cold_ran = last == 3 or (last == 2 and not np.any(np.asarray(guess, dtype=float)))
         if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None
             self.inputs.reject(actuation, loads)

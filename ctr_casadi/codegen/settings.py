@@ -91,8 +91,9 @@ class CodegenSettings:
     secant update after every chord step, and carry the updated matrix to the next call."""
     warm_step_full_solve: bool = setting(True, flag())
     """In ``<name>_warm_step``, fall back to the full generated solve (stage 2: fast_newton, then
-    the load continuation, as ``<name>_solve_tip``) when both chord stages miss the tolerance.
-    False bounds the step: it returns stage 1's last chord iterate with its honest status
+    the load continuation, as ``<name>_solve_tip``) when both chord stages miss the tolerance,
+    and to the cold solve from z = 0 (stage 3) when that fails too. False bounds the step (no
+    stage 2 or 3): it returns stage 1's last chord iterate with its honest status
     (ITERATION_LIMIT, or NON_FINITE) and costs at most 2 (``warm_chord_iterations`` + 1) residual
     evaluations and 1 Jacobian evaluation (``warm_step.warm_step_bound``; the controller header's
     ``<NAME>_WARM_STEP_MAX_RESIDUALS`` and ``_MAX_JACOBIANS``); the controller decides what to do

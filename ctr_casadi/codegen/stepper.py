@@ -38,11 +38,13 @@ class WarmStep(NamedTuple):
     converged: bool
     """max|residual| <= tolerance at ``z`` and everything finite."""
     stage: int
-    """0: chord steps with the carried J; 1: a fresh Jacobian, then chord steps; 2: the full solve."""
+    """0: chord steps with the carried J; 1: a fresh Jacobian, then chord steps; 2: the full solve
+    from the guess; 3: the cold solve from z = 0 (after stage 2 failed: e.g. the robot snapped, a
+    converged stage 3 may lie on another branch)."""
     residual_norm: float
     """Max-abs residual at ``z`` [1/m]."""
     chord_steps: int
-    """Chord steps of the stage that returned (-1 for stage 2)."""
+    """Chord steps of the stage that returned (-1 for stages 2 and 3)."""
     status: SolveStatus = SolveStatus.CONVERGED
     """Why the step ended (``converged`` is ``status is CONVERGED``)."""
 
@@ -146,7 +148,7 @@ class WarmStepper:
         """The latest step as a ``Solution`` (a ``LazySolution``): z and the tip pose copied now,
         the state arrays from the compiled graph at copies of (z, q, w, p) when first read.
         ``actuation`` and ``loads`` are only recorded (pass the ones the step was made with, e.g.
-        for ``GeneratedModel.tip_jacobians``). Strategy "warm-step-<stage>", or "failed"."""
+        for ``GeneratedModel.tip_jacobians``). Strategy "warm-step-<stage>" (0-3), or "failed"."""
         if self._graph is None or self._model is None:
             raise ValueError("this stepper was made without the library's graph: use GeneratedModel.stepper")
         latest = self.latest

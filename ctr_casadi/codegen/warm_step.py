@@ -3,7 +3,8 @@
 A controller on a smooth path solves a nearby problem at every tick. Re-using the previous
 call's Jacobian J (d residual / d z) costs one LU/QR and one residual evaluation per chord step
 instead of a Jacobian per Newton iteration; the step falls back to a fresh Jacobian, then to the
-full generated solve, only when the cheaper stage misses the tolerance.
+full generated solve from the guess, then to the cold solve (from z = 0), only when the cheaper
+stage misses the tolerance.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from ..models.base import ShapeModel
 from .settings import CodegenSettings
 from ..numerics.status import SolveStatus, status_expression
 from .det_sign import dense_inverse, det_sign
-from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, signature,
-                    solve_functions)
+from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, short_circuit,
+                    signature, solve_functions)
 
 WARM_STEP_OUTPUTS = ("z", "tip_position", "tip_rotation", "jacobian", "residual_norm", "chord_steps", "stage",
                      "converged", "status", "invalid_input_bits")
@@ -28,7 +29,7 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
     residual_norm, chord_steps, stage, converged)``: a controller step that carries the shooting
     Jacobian (d residual / d z, n_z x n_z) from one call to the next (cached on the model).
 
-    Three stages, each run only if the one before missed the tolerance (short-circuiting
+    Four stages, each run only if the one before missed the tolerance (short-circuiting
     ``Function.conditional``):
 
     0. chord Newton with the given J0: z_{k+1} = z_k - J0^-1 r(z_k), up to
@@ -39,19 +40,30 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
     1. the exact Jacobian at z0, then the same chord steps from z0 with it; ``jacobian``
        returns that fresh Jacobian.
     2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
-       the same as ``<name>_solve_tip``), then the exact Jacobian at its result. With
-       ``settings.warm_step_full_solve`` False there is no stage 2: a miss of stage 1 returns its
-       last chord iterate with status ITERATION_LIMIT (NON_FINITE if not finite), and the step
-       costs at most ``warm_step_bound(settings)`` evaluations.
+       the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
+    3. if stage 2 did not converge and z0 is not all zeros: the cold solve, ``<name>_solve_tip``
+       from z = 0 (under a large load the ramp from the unloaded robot, ``codegen.solve``), then
+       the exact Jacobian at its result. A guess on a branch that ended (the robot snapped: a
+       walk that twists the tubes against each other) or a carried failed z (NaN, garbage) sends
+       the full solve from z0 astray; the cold solve finds the root a fresh start would. A
+       converged stage-3 step may lie on another branch than the previous call's root: a jump of
+       the tip, for the controller to treat as such. With z0 = 0 stage 2 was that cold solve
+       already and stage 3 does not run.
+
+    With ``settings.warm_step_full_solve`` False there are no stages 2 and 3: a miss of stage 1
+    returns its last chord iterate with status ITERATION_LIMIT (NON_FINITE if not finite), and
+    the step costs at most ``warm_step_bound(settings)`` evaluations.
 
     ``converged`` is 1 iff the returned z has max|residual| <= tolerance, everything is finite (the
     residual is evaluated at the returned z in every stage) and the branch test passes (stages 0
     and 1: the returned ``jacobian``'s det sign is not opposite to ``model.reference_det_sign``;
-    stage 2: the solve's own test); ``status`` says why not (``numerics.status``); ``chord_steps`` counts the
-    chord steps of the stage that returned (-1 for stage 2). Any J0 is safe: a singular or wrong
-    J0 (e.g. zeros on the first call) only sends the step to stage 1 or 2. The result agrees
-    with ``model.solve`` to the tolerance (a different iteration reaches the same root), not to
-    rounding, unless stage 2 ran (the same iterates as ``<name>_solve_tip``).
+    stages 2 and 3: the solve's own test); ``status`` says why not (``numerics.status``; when
+    stage 3 ran, its own status); ``stage`` says which stage returned (0-3); ``chord_steps``
+    counts the chord steps of the stage that returned (-1 for stages 2 and 3). Any J0 is safe: a
+    singular or wrong J0 (e.g. zeros on the first call) only sends the step to stage 1 or 2. The
+    result agrees with ``model.solve`` to the tolerance (a different iteration reaches the same
+    root), not to rounding, unless stage 2 or 3 ran (the same iterates as ``<name>_solve_tip``
+    from z0 or from zeros).
     """
     settings = settings or CodegenSettings()
     # Keyed by the whole (frozen) settings: any field may change the graph.
@@ -63,8 +75,9 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
 
 def warm_step_bound(settings: CodegenSettings) -> tuple[int, int] | None:
     """(residual evaluations, Jacobian evaluations) that one ``<name>_warm_step`` call costs at
-    most, or None when the full-solve fallback is on (``warm_step_full_solve``: fast_newton and the
-    load ramp have budgets of their own, far above a controller tick's). Each chord stage
+    most, or None when the full-solve fallback is on (``warm_step_full_solve``: stages 2 and 3,
+    fast_newton and the load ramp, have budgets of their own, far above a controller tick's;
+    without it neither runs). Each chord stage
     evaluates the residual at its C + 1 iterates (C = ``warm_chord_iterations``); stage 1 adds
     the one fresh Jacobian."""
     if settings.warm_step_full_solve:
@@ -74,9 +87,9 @@ def warm_step_bound(settings: CodegenSettings) -> tuple[int, int] | None:
 
 def warm_step_evaluations(stage: int, chord_steps: int, settings: CodegenSettings) -> tuple[int, int] | None:
     """(residual evaluations, Jacobian evaluations) of a warm step that returned from ``stage``
-    after ``chord_steps`` chord steps (its outputs), or None for stage 2 (the full solve counts
-    its own iterations)."""
-    if stage == 2:
+    after ``chord_steps`` chord steps (its outputs), or None for stages 2 and 3 (the full and
+    the cold solve count their own iterations)."""
+    if stage >= 2:
         return None
     first = settings.warm_chord_iterations + 1 if stage == 1 else 0
     return first + chord_steps + 1, stage
@@ -146,15 +159,23 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
 
 
 def _full_solve_stage(model: ShapeModel, settings: CodegenSettings, jacobian_and_residual) -> ca.Function:
-    """Stage 2: the full solve from z0 (as ``<name>_solve_tip``), then the exact Jacobian at its
-    result."""
+    """Stages 2 and 3: the full solve from z0 (as ``<name>_solve_tip``); if it did not converge
+    and z0 is not all zeros, the cold solve from zeros (short-circuit); then the exact Jacobian at
+    the result of the stage that returned."""
     newton_tip = solve_functions(model, replace(settings, specialize=False, chord_iterations=0))["solve_tip"]
     inputs = _stage_symbols(model)
     z, q, w, p, z0, H, J, dz, r = inputs
-    z_n, tip_n, rotation_n, norm_n, ok_n, status_n, _ = newton_tip(q, w, p, z0)
+    # (z, tip_position, tip_rotation, residual_norm, converged, status) and the stage
+    from_guess = list(newton_tip(q, w, p, z0))[:6] + [ca.MX(2)]
+    cold = list(newton_tip(q, w, p, ca.DM.zeros(model.n_unknowns)))[:6] + [ca.MX(3)]
+    # a zero z0 made stage 2 the cold solve already (counted, not norm_inf: fmax skips a NaN)
+    keep = ca.logic_or(from_guess[4], ca.sum1(z0 != 0) == 0) if model.n_unknowns else ca.MX(1)
+    names = (model.name + "_warm_cold_switch", model.name + "_warm_cold", model.name + "_warm_solved")
+    switch = short_circuit(names, inputs, cold, from_guess, "solved")
+    z_n, tip_n, rotation_n, norm_n, ok_n, status_n, stage_n = switch(keep, *inputs, *from_guess)
     jacobian_n = ca.densify(jacobian_and_residual(z_n, q, w, p)[0])
     return ca.Function(model.name + "_warm_newton", inputs,
-                       [z_n, tip_n, rotation_n, jacobian_n, norm_n, ca.MX(-1), ca.MX(2), ok_n, status_n])
+                       [z_n, tip_n, rotation_n, jacobian_n, norm_n, ca.MX(-1), stage_n, ok_n, status_n])
 
 
 def _refresh_stage(model: ShapeModel, chain: ca.Function, jacobian_and_residual, invert: ca.Function) -> ca.Function:
@@ -168,7 +189,7 @@ def _refresh_stage(model: ShapeModel, chain: ca.Function, jacobian_and_residual,
 
 
 def _build_warm_step(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
-    """Stage 0 (the caller's J0) -> stage 1 -> stage 2, as one Function of (q, w, [p,] z0, J0)."""
+    """Stage 0 (the caller's J0) -> stage 1 -> stages 2 and 3, as one Function of (q, w, [p,] z0, J0)."""
     n_z = model.n_unknowns
     # The rootfinder's own Jacobian Function (jacobian, residual): the same C as the solve's.
     jacobian_and_residual = rootfinder(model, settings).get_function("jac_g_x")

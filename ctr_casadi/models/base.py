@@ -26,7 +26,7 @@ from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
 from ..numerics.newton import SOLVER_BUILD_LOCK, NewtonSolver, SolverSettings
 from ..numerics.stability import det_sign, judge, stability_margin
-from . import backends
+from . import backends, cold_resolve
 from .certificate import certificate, judge_functions
 from .empty_segments import skipping_empty_segments
 from .physics import PHI_MAX
@@ -322,11 +322,13 @@ class ShapeModel:
         return q
 
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
-        """Solve the shape for one actuation and load (``robot`` overrides the design): in the
-        model's compiled library if a backend serves it (``models.backends``), else as below."""
+        """Solve one actuation and load (``robot`` overrides the design): compiled if a backend serves it
+        (``models.backends``), else in the VM; an UNSTABLE root a guess bought: ``models.cold_resolve``."""
         compiled = backends.compiled_solve(self, actuation, loads, guess, robot)
-        if compiled is not None:
-            return compiled
+        return compiled or cold_resolve.solve_guarded(self._solve_in_vm, actuation, loads, guess, robot)
+
+    def _solve_in_vm(self, actuation, loads, guess, robot) -> Solution:
+        """The VM solve from ``guess`` (None: the cold path), its root judged (``judge``)."""
         q, w, p = self.encode(actuation, loads, robot)
         cold = self.default_guess(q, w, p)
         z0 = cold if guess is None else self._check_guess(guess)

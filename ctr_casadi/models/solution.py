@@ -50,7 +50,9 @@ class Solution:
     """The solver's unknown vector; pass it as ``guess`` to the next solve."""
     strategy: str = "newton"
     """How the solve got there: "newton", "load-continuation", "rotation-continuation",
-    "rotation+load-continuation", "closed-form" (no unknowns), "lyapunov", or "failed"."""
+    "rotation+load-continuation", "closed-form" (no unknowns), "lyapunov", or "failed"; compiled:
+    "fast-newton", "fast-newton+load-continuation", "warm-step-0" .. "warm-step-3"; a guessed solve
+    whose root was UNSTABLE and was solved again from the cold path: "cold-resolve+<cold strategy>"."""
     solve_time_s: float = 0.0
     """Wall time of the solve [s]."""
     actuation: object = None

@@ -162,6 +162,21 @@ def test_no_snap_is_flagged_before_there_is_a_reference_rate(table5):
     assert not any(step.snap for step in result.steps)
 
 
+def test_a_step_whose_warm_solve_is_refuted_is_solved_again_cold():
+    """Issue 20's rod (0.5 N along +x, F l^2 / EI = 23): from a zero guess direct Newton lands on
+    the looped root, which the certificate refutes; the step is solved again on the cold path
+    (model.solve, models.cold_resolve), and the next step warm-starts from that load-path root."""
+    rod = cc.CosseratModel(cc.Robot((cc.Tube(0.0, 0.5e-3, 0.1, 0.0, 0.0, 70e9, 26e9),)), steps_per_segment=40)
+    loads = [cc.Loads(tip_forces={0: (force, 0.0, 0.0)}) for force in (0.5, 0.49)]
+    result = cc.follow_path(rod, [cc.Actuation((0.0,), (0.0,))] * 2, loads, guess=np.zeros(rod.n_unknowns))
+    first, second = result.steps
+    assert first.warm_started and first.solution.strategy == "cold-resolve+load-continuation"
+    assert result.converged and all(step.solution.stable for step in result.steps)
+    np.testing.assert_allclose(first.solution.tip_position[[0, 2]] * 1e3, (87.84, 29.30), atol=0.01)
+    assert second.warm_started and second.solution.strategy == "newton" and not second.snap
+    assert first.jacobian_det_sign == second.jacobian_det_sign == rod.reference_det_sign
+
+
 @pytest.mark.parametrize("fy", [0.0, 0.02, 0.2])
 def test_symmetric_fork_is_not_reported_converged(fy):
     """At alpha = (pi/2, -pi/2) the cold solve lands on the symmetric shape, whose

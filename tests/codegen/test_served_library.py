@@ -2,13 +2,16 @@
 issue 20's table -- a straight rod (OD 0.5 mm, 100 mm, E 70 GPa) under 0.5 N along +x, F l^2 / EI
 = 23, Cosserat-40 -- on the VM and in C: the looped root (tip (-18.42, 16.21) mm, one negative
 eigenvalue of the link rod's energy Hessian: tests/models/test_certificate.py) is UNSTABLE with
-the arc length of its conjugate point, on both backends; the load-path root is certified."""
+the arc length of its conjugate point, on both backends; the load-path root is certified; and a
+guessed ``model.solve`` that lands on the looped root is solved again cold (models.cold_resolve)."""
 
 import numpy as np
 import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import backend
+
+from ..conftest import SAME_ROOT
 
 LOAD_PATH_TIP_MM, LOOPED_TIP_MM = (87.84, 29.30), (-18.42, 16.21)
 
@@ -41,13 +44,14 @@ def assert_looped_and_unstable(solution):
 
 
 def test_the_looped_root_is_unstable_on_the_vm(rod, problem):
-    with backend.using("vm"):
-        assert_looped_and_unstable(rod.solve(*problem, guess=1e-9 * np.ones(rod.n_unknowns)))
+    with backend.using("vm"):  # the guessed solve before model.solve's cold re-solve
+        assert_looped_and_unstable(rod._solve_in_vm(*problem, 1e-9 * np.ones(rod.n_unknowns), None))
 
 
 def test_issue_table_in_c(rod, problem, compiled):
     """The C rows: cold, and (C's rule for an all-zero guess today) zeros, reach the load-path
-    root, certified with the VM's margin; 1e-9 * ones lands on the looped root: UNSTABLE."""
+    root, certified with the VM's margin; the warm step from 1e-9 * ones lands on the looped root:
+    UNSTABLE, so model.solve solves it again on the generated cold path."""
     with backend.using("vm"):
         reference = rod.solve(*problem)
     for guess in (None, np.zeros(rod.n_unknowns)):
@@ -55,9 +59,15 @@ def test_issue_table_in_c(rod, problem, compiled):
         np.testing.assert_allclose(solution.tip_position[[0, 2]] * 1e3, LOAD_PATH_TIP_MM, atol=0.01)
         assert solution.status is cc.SolveStatus.CONVERGED and solution.stable is True
         assert solution.certificate_margin == pytest.approx(reference.certificate_margin, rel=1e-6)
-    looped = rod.solve(*problem, guess=1e-9 * np.ones(rod.n_unknowns))
-    assert looped.strategy == "failed"  # the warm step's answer, not a VM rescue
+    guess = 1e-9 * np.ones(rod.n_unknowns)
+    looped = rod.__dict__["_compiled_backend"].warm_solve(*problem, guess)  # the step's own answer
+    assert looped.strategy == "failed"
     assert_looped_and_unstable(looped)
+    solution = rod.solve(*problem, guess=guess)
+    assert solution.strategy == "cold-resolve+fast-newton+load-continuation"  # in C, not a VM rescue
+    assert solution.status is cc.SolveStatus.CONVERGED and solution.stable is True
+    np.testing.assert_allclose(solution.tip_position[[0, 2]] * 1e3, LOAD_PATH_TIP_MM, atol=0.01)
+    assert np.linalg.norm(solution.tip_position - reference.tip_position) <= SAME_ROOT  # the VM's cold root
 
 
 def test_a_warm_step_from_a_certified_root_inherits_and_a_foreign_guess_is_certified(rod, problem, compiled):

@@ -35,8 +35,9 @@ def link_angles(solution, links=300):
 @pytest.mark.parametrize("guess, tip_mm, unstable", [(None, (87.84, 29.30), False), ("zeros", (-18.42, 16.21), True)])
 def test_issue_table_roots_agree_with_the_energy_hessian(rod_model, guess, tip_mm, unstable):
     act, loads = cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (FORCE, 0.0, 0.0)})
-    with using("vm"):
-        sol = rod_model.solve(act, loads, guess=None if guess is None else np.zeros(rod_model.n_unknowns))
+    with using("vm"):  # the root the zero guess alone buys (model.solve re-solves it cold: test_cold_resolve.py)
+        sol = rod_model.solve(act, loads) if guess is None else rod_model._solve_in_vm(
+            act, loads, np.zeros(rod_model.n_unknowns), None)
     assert sol.residual_norm <= rod_model.settings.tolerance
     np.testing.assert_allclose(sol.tip_position[[0, 2]] * 1e3, tip_mm, atol=0.01)
     reference = planar_link_rod_equilibrium(link_angles(sol), 0.1, straight_rod().tubes[0].bending_stiffness,

@@ -1,8 +1,12 @@
 /* Controller step that carries the shooting Jacobian J (N_Z x N_Z, column-major) from call to
    call: chord (Broyden-updated) steps with J_guess first, then with a fresh Jacobian, then the
-   full solve (none when generated with warm_step_full_solve=False: see the bound below); pass
-   the returned J_out (and z_out) to the next call. On the first call pass
-   J_guess = zeros: it only costs the fallback. stage (0, 1, 2) says which ran. Outputs must not
+   full solve from z_guess, then the cold solve from z = 0 (the load ramp from the unloaded robot
+   under a large load; only if the full solve failed and z_guess is not all zeros); none of the
+   two solves when generated with warm_step_full_solve=False: see the bound below. Pass the
+   returned J_out (and z_out) to the next call. On the first call pass J_guess = zeros: it only
+   costs the fallback. stage says which ran: 0 carried J, 1 fresh J, 2 full solve, 3 cold solve
+   (a guess on a branch that ended, e.g. the robot snapped, or a carried failed z: a converged
+   stage 3 may lie on another branch than z_guess, a jump of the tip). Outputs must not
    alias inputs (CasADi reads inputs while writing outputs). ALWAYS check *converged (or *status:
    ${PREFIX}_STATUS_*; invalid_input_bits: ${PREFIX}_INVALID_*). */
 ${warm_bound_comment}
