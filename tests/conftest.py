@@ -110,3 +110,24 @@ def build_dir(tmp_path_factory):
     """One folder for generated C per session, under pytest's base temp folder: test modules that
     build the same library share it (the build cache is keyed by the generated code)."""
     return tmp_path_factory.getbasetemp() / "ctr_casadi_build"
+
+
+# --- issue 20's cantilever -------------------------------------------------------------------
+#: A straight rod (OD 0.5 mm, 100 mm, E 70 GPa) under 0.5 N along +x at its tip, F l^2 / EI = 23:
+#: the load path ends at LOAD_PATH_TIP_MM (x, z); direct Newton from a zero guess lands on a
+#: looped, unstable root at LOOPED_TIP_MM (tests/models/test_certificate.py, test_cold_resolve.py,
+#: tests/codegen/test_served_library.py).
+LOAD_PATH_TIP_MM, LOOPED_TIP_MM = (87.84, 29.30), (-18.42, 16.21)
+
+
+@pytest.fixture(scope="session")
+def looping_rod():
+    """Cosserat-40 model of issue 20's rod (module comment above)."""
+    robot = cc.Robot((cc.Tube(0.0, 0.5e-3, 0.1, 0.0, 0.0, 70e9, 26e9),))
+    return cc.CosseratModel(robot, steps_per_segment=40)
+
+
+@pytest.fixture(scope="session")
+def looping_rod_problem():
+    """(actuation, loads) of issue 20's rod: no rotation or translation, 0.5 N along +x."""
+    return cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (0.5, 0.0, 0.0)})

@@ -11,20 +11,16 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.codegen import backend
 
-from ..conftest import SAME_ROOT
+from ..conftest import LOAD_PATH_TIP_MM, LOOPED_TIP_MM, SAME_ROOT
 
-LOAD_PATH_TIP_MM, LOOPED_TIP_MM = (87.84, 29.30), (-18.42, 16.21)
+@pytest.fixture(scope="module")
+def rod(looping_rod):
+    return looping_rod
 
 
 @pytest.fixture(scope="module")
-def rod():
-    robot = cc.Robot((cc.Tube(0.0, 0.5e-3, 0.1, 0.0, 0.0, 70e9, 26e9),))
-    return cc.CosseratModel(robot, steps_per_segment=40)
-
-
-@pytest.fixture(scope="module")
-def problem():
-    return cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (0.5, 0.0, 0.0)})
+def problem(looping_rod_problem):
+    return looping_rod_problem
 
 
 @pytest.fixture(scope="module")
