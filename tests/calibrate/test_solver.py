@@ -111,3 +111,27 @@ def test_the_calibrated_robot_file_predicts_what_the_result_predicts(tmp_path):
     unlagged = dataclasses.replace(robot, calibration=dataclasses.replace(
         calibration, rotation_lag=(), translation_lag=()))
     assert np.abs(predict_tips(unlagged, Q, synthetic.SETTINGS) - result.predict(Q)).max() > 1e-4  # the lags matter
+
+
+def test_a_lab_robot_file_is_calibrated_back_from_its_measurements():
+    """Not the paper's robot: examples/robots/lab_2tube.toml, whose inner tube is in truth 5 % more
+    curved and whose encoder of tube 0 reads 0.04 rad off; 24 tips by model.solve at the truth
+    (an independent path) with 0.1 mm noise: both fitted back within 3 of their deviations."""
+    from pathlib import Path
+
+    import ctr_casadi as cc
+
+    nominal = cc.Robot.from_file(Path(__file__).resolve().parents[2] / "examples" / "robots" / "lab_2tube.toml")
+    tubes = list(nominal.tubes)
+    tubes[0] = dataclasses.replace(tubes[0], precurvature=1.05 * tubes[0].precurvature)
+    truth = cc.Robot(tuple(tubes))
+    rng = np.random.default_rng(3)
+    Q = np.column_stack([rng.uniform(-np.pi, np.pi, (24, 2)), rng.uniform(0.10, 0.14, 24), rng.uniform(0.03, 0.06, 24)])
+    offset = np.array([0.04, 0.0, 0.0, 0.0])
+    model = synthetic.SETTINGS.build_model(truth)
+    tips = np.array([model.solve(cc.Actuation.from_q(q + offset)).tip_position for q in Q])
+    data = MeasuredTips(Q, tips + 1e-4 * rng.standard_normal(tips.shape))
+    result = calibrate(nominal, data, free=("precurvature", "alpha_offset"), settings=synthetic.SETTINGS)
+    for name, value in (("precurvature_0", truth.tubes[0].precurvature), ("alpha_offset_0", 0.04)):
+        assert abs(result.parameters[name] - value) <= 3 * result.std[name], (name, result.parameters[name], value)
+    assert result.error_statistics()["mean"] < 0.5  # mm: the noise, not the 5 % curvature
