@@ -5,6 +5,11 @@ The statuses are those of ``ctr_casadi.numerics.status.SolveStatus`` (``sol.stat
 solution carries one); the study adds its own checks on top of every solve that reports
 "CONVERGED":
 
+- ``UNSTABLE_BY_CERTIFICATE``: the stability certificate (``model.certificate``, the model's
+  conjugate-point test of ``ctr_casadi.models.certificate``, evaluated in the VM at the solve's
+  unknowns) refutes the root. The Python solve applies it itself (a refuted root comes back
+  ``UNSTABLE``); the generated functions called directly (``GeneratedModel.solve``) judge by the
+  det sign alone, so their CONVERGED roots are certified here, with the same function;
 - ``UNSTABLE_BY_DET``: sign det(d residual / d z) at the solution differs from the unloaded
   robot's at the same actuation (the study's own branch test, independent of the solver's);
 - ``OFF_PATH``: the tip is more than ``BRANCH_TOLERANCE`` from the end of the fine load path, i.e.
@@ -83,11 +88,42 @@ def status_name(solution: cc.Solution) -> str:
     return "ITERATION_LIMIT" if finite else "NON_FINITE"
 
 
-def outcome(solution: cc.Solution, model, fine: FinePath) -> str:
-    """"ok", or the reason this solve fails: its status, ``UNSTABLE_BY_DET`` or ``OFF_PATH``."""
+#: The certificate's verdicts on a root (``certificate_verdict``).
+VERDICTS = ("certified", "inconclusive", "refuted", "none", "")
+
+
+def certificate_verdict(model, solution: cc.Solution) -> tuple[str, float, str]:
+    """(verdict, certificate margin, failure) of the solve's root by ``model.certificate``:
+    "certified" (conclusive and certified), "inconclusive" (the nodes are too coarse for the
+    eigenvalue count: judged by the det sign alone), "refuted" (conclusive, not certified),
+    "none" (no certificate for this model or load), or "" when the solve ended on no root (any
+    status but CONVERGED and UNSTABLE, or non-finite unknowns)."""
+    unknowns = getattr(solution, "unknowns", None)
+    if status_name(solution) not in ("CONVERGED", "UNSTABLE") or unknowns is None \
+            or not np.all(np.isfinite(unknowns)):
+        return "", float("nan"), ""
+    verdict = model.certificate(solution)
+    if verdict is None:
+        return "none", float("nan"), ""
+    name = "certified" if verdict.certified else "refuted" if verdict.refuted else "inconclusive"
+    return name, verdict.margin, verdict.failure
+
+
+def judged_status(solution: cc.Solution, verdict: str) -> str:
+    """The status with the certificate applied: a CONVERGED root it refutes is ``UNSTABLE`` (what
+    the Python solve reports for it), so that Python and C statuses compare like with like."""
+    status = status_name(solution)
+    return "UNSTABLE" if status == "CONVERGED" and verdict == "refuted" else status
+
+
+def outcome(solution: cc.Solution, model, fine: FinePath, verdict: str | None = None) -> str:
+    """"ok", or the reason this solve fails: its status, ``UNSTABLE_BY_CERTIFICATE``,
+    ``UNSTABLE_BY_DET`` or ``OFF_PATH``. ``verdict``: ``certificate_verdict``'s, computed if None."""
     status = status_name(solution)
     if status != "CONVERGED":
         return status
+    if (certificate_verdict(model, solution)[0] if verdict is None else verdict) == "refuted":
+        return "UNSTABLE_BY_CERTIFICATE"
     q, w, p = model.encode(solution.actuation, solution.loads)
     if fine.sign and det_sign(model.shooting_jacobian_function(solution.unknowns, q, w, p)) != fine.sign:
         return "UNSTABLE_BY_DET"
@@ -102,8 +138,9 @@ def _distance(a, b) -> float:
 
 def check_configuration(model, generated, actuation: cc.Actuation, loads: cc.Loads,
                         fine_steps: int = FINE_STEPS) -> dict:
-    """One row: the Python and generated cold solves of (actuation, loads), their statuses and
-    outcomes, the tips' distances to each other and to the fine load path, and the times."""
+    """One row: the Python and generated cold solves of (actuation, loads), their statuses,
+    certificate verdicts (``certificate_verdict``, both with the model's certificate), judged
+    statuses and outcomes, the tips' distances to each other and to the fine load path, and the times."""
     start = time.perf_counter()
     with using("vm"):  # the Python column is the Python solve, whatever CTR_CASADI_BACKEND says
         python = model.solve(actuation, loads)
@@ -113,10 +150,18 @@ def check_configuration(model, generated, actuation: cc.Actuation, loads: cc.Loa
     c_time = time.perf_counter() - start
     fine = fine_load_path(model, generated, actuation, loads, fine_steps)
     both = python.converged and generated_solve.converged
+    certificates = {"python": certificate_verdict(model, python), "c": certificate_verdict(model, generated_solve)}
+    verdicts = {side: certificates[side][0] for side in certificates}
     return {
         "load_number": model.load_number(actuation, loads),
         "python_status": status_name(python), "c_status": status_name(generated_solve),
-        "python_outcome": outcome(python, model, fine), "c_outcome": outcome(generated_solve, model, fine),
+        "python_outcome": outcome(python, model, fine, verdicts["python"]),
+        "c_outcome": outcome(generated_solve, model, fine, verdicts["c"]),
+        "python_certificate": verdicts["python"], "c_certificate": verdicts["c"],
+        "python_judged_status": judged_status(python, verdicts["python"]),
+        "c_judged_status": judged_status(generated_solve, verdicts["c"]),
+        "python_certificate_margin": certificates["python"][1], "c_certificate_margin": certificates["c"][1],
+        "python_certificate_failure": certificates["python"][2], "c_certificate_failure": certificates["c"][2],
         "fine_path": fine.outcome,
         "tip_python_c_m": _distance(python.tip_position, generated_solve.tip_position) if both else float("nan"),
         "python_to_fine_m": _distance(python.tip_position, fine.tip) if python.converged else float("nan"),

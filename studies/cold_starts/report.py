@@ -18,9 +18,29 @@ def _percent(flags) -> float:
     return 100.0 * flags.mean() if flags.size else float("nan")
 
 
+def _certificate_columns(group: list) -> dict:
+    """Per side: converged-and-certified % (outcome "ok" and the certificate conclusive and
+    passed), converged-inconclusive (outcome "ok", nodes too coarse for the certificate: judged by
+    the det sign alone) and refuted roots (any status) as counts; the agreement % of the judged
+    statuses (the certificate applied to C's CONVERGED roots) and of the verdicts."""
+    columns = {}
+    for side in ("python", "c"):
+        ok = [r for r in group if r[f"{side}_outcome"] == "ok"]
+        columns[f"{side}_certified_percent"] = _percent(
+            r[f"{side}_outcome"] == "ok" and r[f"{side}_certificate"] == "certified" for r in group)
+        columns[f"{side}_inconclusive"] = sum(r[f"{side}_certificate"] == "inconclusive" for r in ok)
+        columns[f"{side}_uncovered"] = sum(r[f"{side}_certificate"] == "none" for r in ok)
+        columns[f"{side}_refuted"] = sum(r[f"{side}_certificate"] == "refuted" for r in group)
+    columns["judged_status_agreement_percent"] = _percent(
+        r["python_judged_status"] == r["c_judged_status"] for r in group)
+    columns["certificate_agreement_percent"] = _percent(r["python_certificate"] == r["c_certificate"] for r in group)
+    return columns
+
+
 def summary_rows(rows: list) -> list:
     """Per (robot, model): configurations; converged-and-stable (outcome "ok") % of the Python
-    and of the generated solves; status agreement %; the largest Python-C tip distance where both
+    and of the generated solves; the certificate's columns (``_certificate_columns``); status
+    agreement %; the largest Python-C tip distance where both
     converged; the failures of each by outcome; the fine load paths that decided nothing, and the
     ok % over the configurations whose fine path decided (no fold or failure on the load path:
     there "the" shape exists, and BRANCH_CHANGED is a failure of the solver, not a snap)."""
@@ -38,6 +58,7 @@ def summary_rows(rows: list) -> list:
             "decided": len(decided),
             "python_ok_decided_percent": _percent(r["python_outcome"] == "ok" for r in decided),
             "c_ok_decided_percent": _percent(r["c_outcome"] == "ok" for r in decided),
+            **_certificate_columns(group),
             "status_agreement_percent": _percent(r["python_status"] == r["c_status"] for r in group),
             "both_converged": len(both), "max_tip_python_c_m": max(both) if both else float("nan"),
             "python_failures": _counts(r["python_outcome"] for r in group),

@@ -128,12 +128,19 @@ def solve_all(args, counts: dict) -> list:
 
 
 def rows_from_csv(path) -> list:
-    """Rows of a configurations CSV (numbers back to floats) for ``summary_rows``."""
-    numeric = ("load_number", "tip_python_c_m", "python_to_fine_m", "c_to_fine_m", "python_time_s", "c_time_s")
+    """Rows of a configurations CSV (numbers back to floats) for ``summary_rows``. A CSV of a run
+    before the certificate has no certificate columns: its verdicts read "" (not judged) and its
+    judged statuses are the statuses."""
+    numeric = ("load_number", "tip_python_c_m", "python_to_fine_m", "c_to_fine_m", "python_time_s", "c_time_s",
+               "python_certificate_margin", "c_certificate_margin")
     rows = read_csv(path)
     for row in rows:
+        for side in ("python", "c"):
+            row.setdefault(f"{side}_certificate", "")
+            row.setdefault(f"{side}_judged_status", row[f"{side}_status"])
         for key in numeric:
-            row[key] = float(row[key]) if row[key] not in ("", None) else float("nan")
+            value = row.get(key)
+            row[key] = float(value) if value not in ("", None) else float("nan")
     return rows
 
 
@@ -167,7 +174,8 @@ def main(argv=None) -> dict:
         partial = args.output / "configurations.partial.csv"
         if args.summarize is None and partial.exists():
             partial.unlink()  # configurations.csv now holds every row the partial file kept
-        write_table(table, args.output / "cold_starts", title="Cold starts: converged-and-stable, agreement, failures")
+        write_table(table, args.output / "cold_starts",
+                    title="Cold starts: converged-and-certified, agreement, failures")
     walks = [] if args.no_walks or args.summarize is not None else walk_rows(args)
     if walks:
         write_table(walks, args.output / "walks", title="Random actuator walks under load (PCS order 2)")
@@ -175,10 +183,12 @@ def main(argv=None) -> dict:
                "counts_per_robot": counts, "cosserat_steps": args.cosserat_steps, "fine_steps": args.fine_steps,
                "table": table, "walks": walks}
     write_summary(args.output, summary, default=float)
-    for row in table:  # the headline: converged-and-stable cold starts per robot and model
+    for row in table:  # the headline: converged-and-certified cold starts per robot and model
         print(f"{row['robot']} {row['model']}: {row['configurations']} configurations, converged and stable "
-              f"{row['python_ok_percent']:.1f} % (Python), {row['c_ok_percent']:.1f} % (C), "
-              f"max tip Python-C {row['max_tip_python_c_m']:.2g} m")
+              f"{row['python_ok_percent']:.1f} % (Python), {row['c_ok_percent']:.1f} % (C), certified "
+              f"{row['python_certified_percent']:.1f} % / {row['c_certified_percent']:.1f} %, refuted "
+              f"{row['python_refuted']} / {row['c_refuted']}, judged statuses agree "
+              f"{row['judged_status_agreement_percent']:.1f} %, max tip Python-C {row['max_tip_python_c_m']:.2g} m")
     for walk in walks:
         print(f"walk {walk['robot']} {walk['model']}: {walk['converged_steps']}/{walk['steps']} steps converged, "
               f"{walk['snap_steps']} snaps, {walk['silent_branch_switches']} silent branch switches")

@@ -1,13 +1,16 @@
 """The cold-start study (``python -m studies.cold_starts.run``): its --quick run, and the checks
-that turn a converged solve into a failure (another branch than the fine load path, a det sign
-other than the unloaded robot's)."""
+that turn a converged solve into a failure (a root the stability certificate refutes, another
+branch than the fine load path, a det sign other than the unloaded robot's)."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 import ctr_casadi as cc
+from ctr_casadi.codegen.backend import using
 from studies.cold_starts import checks, run
 from studies.cold_starts.configurations import LOAD_CASES, configurations, study_robots
 from studies.common import read_csv
@@ -16,7 +19,7 @@ pytestmark = pytest.mark.slow
 
 #: What a row's outcome may be: "ok", a SolveStatus name, or one of the study's own checks.
 OUTCOMES = {"ok", "CONVERGED", "ITERATION_LIMIT", "NON_FINITE", "UNSTABLE", "BRANCH_CHANGED", "INVALID_INPUT",
-            "UNSTABLE_BY_DET", "OFF_PATH"}
+            "UNSTABLE_BY_CERTIFICATE", "UNSTABLE_BY_DET", "OFF_PATH"}
 
 
 def test_quick_run(tmp_path):
@@ -35,8 +38,19 @@ def test_quick_run(tmp_path):
     # (measured: 26 of 26 "ok" on both); a failure class showing up here is a change to look at.
     assert len(rows) == 26
     assert [(r["python_outcome"], r["c_outcome"]) for r in rows] == [("ok", "ok")] * len(rows)
+    # ... and every root is certified by the certificate, the C root (judged in C by the det sign
+    # alone) as the Python one, with the same margin (measured: 26 of 26 certified on both sides)
+    for row in rows:
+        assert row["python_certificate"] in checks.VERDICTS and row["c_certificate"] in checks.VERDICTS
+        assert (row["python_certificate"], row["c_certificate"]) == ("certified", "certified")
+        assert row["python_judged_status"] == row["c_judged_status"] == "CONVERGED"
+        assert float(row["c_certificate_margin"]) == pytest.approx(float(row["python_certificate_margin"]), rel=1e-6)
+        assert float(row["python_certificate_margin"]) > 0
     for entry in summary["table"]:
         assert entry["configurations"] == summary["counts_per_robot"][entry["model"]] >= 3
+        assert entry["python_certified_percent"] == entry["c_certified_percent"] == 100.0
+        assert entry["python_refuted"] == entry["c_refuted"] == entry["c_inconclusive"] == 0
+        assert entry["judged_status_agreement_percent"] == entry["certificate_agreement_percent"] == 100.0
         # both converged everywhere, to the same root: Python and C solved the same graph
         assert entry["both_converged"] == entry["configurations"]
         assert entry["max_tip_python_c_m"] <= 1e-9
@@ -71,6 +85,48 @@ def test_a_converged_solve_elsewhere_than_the_fine_path_is_a_failure(table5_case
     assert checks.outcome(solution, model, checks.FinePath("fold", sign=sign)) == "ok"
 
 
+def test_a_converged_root_the_certificate_refutes_is_a_failure(looping_rod, looping_rod_problem):
+    """Issue 20's rod: the looped root is what the generated C reports CONVERGED (its det sign is
+    the unloaded rod's, the C's only test); the study certifies it in Python with the model's
+    certificate and calls it UNSTABLE_BY_CERTIFICATE, status UNSTABLE, as the Python solve does.
+    The load-path root is certified and ok."""
+    rod, problem = looping_rod, looping_rod_problem
+    with using("vm"):  # the guessed solve's own answer (before model.solve's cold re-solve) ...
+        looped = rod._solve_in_vm(*problem, 1e-9 * np.ones(rod.n_unknowns), None)
+        cold = rod.solve(*problem)
+    assert checks.status_name(looped) == "UNSTABLE" and checks.status_name(cold) == "CONVERGED"
+    # ... as the C reports it: CONVERGED, stable by the det sign
+    as_c = dataclasses.replace(looped, status=cc.SolveStatus.CONVERGED, converged=True, stable=True)
+    q, w, p = rod.encode(*problem)
+    sign = checks.det_sign(rod.shooting_jacobian_function(cold.unknowns, q, w, p))
+    assert checks.det_sign(rod.shooting_jacobian_function(as_c.unknowns, q, w, p)) == sign  # the det test passes it
+    verdict, margin, failure = checks.certificate_verdict(rod, as_c)
+    assert verdict == "refuted" and margin <= 0 and "conjugate point at s = 67.500 mm" in failure
+    assert checks.judged_status(as_c, verdict) == checks.status_name(looped) == "UNSTABLE"
+    assert checks.outcome(as_c, rod, checks.FinePath("fold", sign=sign)) == "UNSTABLE_BY_CERTIFICATE"
+    assert checks.certificate_verdict(rod, looped)[0] == "refuted"  # the Python side's UNSTABLE root too
+    verdict, margin, _ = checks.certificate_verdict(rod, cold)
+    assert verdict == "certified" and margin > 0 and checks.judged_status(cold, verdict) == "CONVERGED"
+    assert checks.outcome(cold, rod, checks.FinePath("ok", cold.tip_position.copy(), sign), verdict) == "ok"
+
+
+def test_an_inconclusive_certificate_is_judged_by_the_det_sign():
+    """PCS with 1 piece per section (Table 2, configuration 0): the nodes are too coarse for the
+    certificate's eigenvalue count; the root is counted "inconclusive", not refuted, and a
+    CONVERGED solve with the stable det sign is ok."""
+    robot = study_robots()["table2"]
+    model = cc.PCSModel(robot.robot, pieces_per_section=1, point_force_slots=0)
+    actuation, _, loads = configurations(robot, 1, seed=0)[0]
+    with using("vm"):
+        solution = model.solve(actuation, loads)
+    verdict, margin, failure = checks.certificate_verdict(model, solution)
+    assert verdict == "inconclusive" and np.isnan(margin) and "too coarsely sampled" in failure
+    assert checks.judged_status(solution, verdict) == "CONVERGED"
+    q, w, p = model.encode(actuation, loads)
+    sign = checks.det_sign(model.shooting_jacobian_function(solution.unknowns, q, w, p))
+    assert checks.outcome(solution, model, checks.FinePath("fold", sign=sign), verdict) == "ok"
+
+
 def test_failures_are_classified_by_status(table5_case):
     model, actuation, loads = table5_case
     strict = cc.PCSModel(model.robot, point_force_slots=0, settings=cc.SolverSettings(max_iter=1, continuation=False))
@@ -78,6 +134,8 @@ def test_failures_are_classified_by_status(table5_case):
     assert not failed.converged
     assert checks.status_name(failed) in {"ITERATION_LIMIT", "NON_FINITE"}
     assert checks.outcome(failed, model, checks.FinePath("fold")) == checks.status_name(failed)
+    verdict, margin, failure = checks.certificate_verdict(model, failed)  # no root: nothing to certify
+    assert (verdict, failure) == ("", "") and np.isnan(margin)
 
 
 def test_configurations_are_valid_and_reproducible():
