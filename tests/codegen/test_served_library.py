@@ -14,16 +14,6 @@ from ctr_casadi.codegen import backend
 from ..conftest import LOAD_PATH_TIP_MM, LOOPED_TIP_MM, SAME_ROOT
 
 @pytest.fixture(scope="module")
-def rod(looping_rod):
-    return looping_rod
-
-
-@pytest.fixture(scope="module")
-def problem(looping_rod_problem):
-    return looping_rod_problem
-
-
-@pytest.fixture(scope="module")
 def compiled(build_dir):
     """The C backend without the VM rescue: every row below is the library's own answer."""
     previous = backend.configure(backend="c", build_dir=str(build_dir), rescue_in_vm=False)
@@ -39,40 +29,40 @@ def assert_looped_and_unstable(solution):
     assert "conjugate point at s = 67.500 mm" in solution.reason  # the VM's node (40 steps: 2.5 mm)
 
 
-def test_the_looped_root_is_unstable_on_the_vm(rod, problem):
+def test_the_looped_root_is_unstable_on_the_vm(looping_rod, looping_rod_problem):
     with backend.using("vm"):  # the guessed solve before model.solve's cold re-solve
-        assert_looped_and_unstable(rod._solve_in_vm(*problem, 1e-9 * np.ones(rod.n_unknowns), None))
+        assert_looped_and_unstable(looping_rod._solve_in_vm(*looping_rod_problem, 1e-9 * np.ones(looping_rod.n_unknowns), None))
 
 
-def test_issue_table_in_c(rod, problem, compiled):
+def test_issue_table_in_c(looping_rod, looping_rod_problem, compiled):
     """The C rows: cold, and (C's rule for an all-zero guess today) zeros, reach the load-path
     root, certified with the VM's margin; the warm step from 1e-9 * ones lands on the looped root:
     UNSTABLE, so model.solve solves it again on the generated cold path."""
     with backend.using("vm"):
-        reference = rod.solve(*problem)
-    for guess in (None, np.zeros(rod.n_unknowns)):
-        solution = rod.solve(*problem, guess=guess)
+        reference = looping_rod.solve(*looping_rod_problem)
+    for guess in (None, np.zeros(looping_rod.n_unknowns)):
+        solution = looping_rod.solve(*looping_rod_problem, guess=guess)
         np.testing.assert_allclose(solution.tip_position[[0, 2]] * 1e3, LOAD_PATH_TIP_MM, atol=0.01)
         assert solution.status is cc.SolveStatus.CONVERGED and solution.stable is True
         assert solution.certificate_margin == pytest.approx(reference.certificate_margin, rel=1e-6)
-    guess = 1e-9 * np.ones(rod.n_unknowns)
-    looped = rod.__dict__["_compiled_backend"].warm_solve(*problem, guess)  # the step's own answer
+    guess = 1e-9 * np.ones(looping_rod.n_unknowns)
+    looped = looping_rod.__dict__["_compiled_backend"].warm_solve(*looping_rod_problem, guess)  # the step's own answer
     assert looped.strategy == "failed"
     assert_looped_and_unstable(looped)
-    solution = rod.solve(*problem, guess=guess)
+    solution = looping_rod.solve(*looping_rod_problem, guess=guess)
     assert solution.strategy == "cold-resolve+fast-newton+load-continuation"  # in C, not a VM rescue
     assert solution.status is cc.SolveStatus.CONVERGED and solution.stable is True
     np.testing.assert_allclose(solution.tip_position[[0, 2]] * 1e3, LOAD_PATH_TIP_MM, atol=0.01)
     assert np.linalg.norm(solution.tip_position - reference.tip_position) <= SAME_ROOT  # the VM's cold root
 
 
-def test_a_warm_step_from_a_certified_root_inherits_and_a_foreign_guess_is_certified(rod, problem, compiled):
+def test_a_warm_step_from_a_certified_root_inherits_and_a_foreign_guess_is_certified(looping_rod, looping_rod_problem, compiled):
     """A stage-0 step continuing the previous converged step is not re-certified (nan margin);
     a guess that is not that step's unknowns restarts the stepper and is certified."""
-    first = rod.solve(*problem)
+    first = looping_rod.solve(*looping_rod_problem)
     nearby = cc.Loads(tip_forces={0: (0.499, 0.0, 0.0)})
-    warm = rod.solve(problem[0], nearby, guess=first.unknowns)  # a fresh guess: certified
+    warm = looping_rod.solve(looping_rod_problem[0], nearby, guess=first.unknowns)  # a fresh guess: certified
     assert warm.status is cc.SolveStatus.CONVERGED and warm.certificate_margin > 0
-    chained = rod.solve(problem[0], problem[1], guess=warm.unknowns)
+    chained = looping_rod.solve(looping_rod_problem[0], looping_rod_problem[1], guess=warm.unknowns)
     assert chained.status is cc.SolveStatus.CONVERGED and chained.strategy == "warm-step-0"
     assert np.isnan(chained.certificate_margin) and chained.stable is True

@@ -15,25 +15,15 @@ from ctr_casadi.models import cold_resolve
 
 from ..conftest import LOAD_PATH_TIP_MM, LOOPED_TIP_MM
 
-@pytest.fixture(scope="module")
-def rod(looping_rod):
-    return looping_rod
-
-
-@pytest.fixture(scope="module")
-def problem(looping_rod_problem):
-    return looping_rod_problem
-
-
-def test_a_zero_guess_onto_the_looped_root_is_solved_again_cold(rod, problem):
-    zeros = np.zeros(rod.n_unknowns)
+def test_a_zero_guess_onto_the_looped_root_is_solved_again_cold(looping_rod, looping_rod_problem):
+    zeros = np.zeros(looping_rod.n_unknowns)
     with using("vm"):
-        guessed = rod._solve_in_vm(*problem, zeros, None)  # what the guess alone buys
-        solution = rod.solve(*problem, guess=zeros)
-        cold = rod.solve(*problem)
+        guessed = looping_rod._solve_in_vm(*looping_rod_problem, zeros, None)  # what the guess alone buys
+        solution = looping_rod.solve(*looping_rod_problem, guess=zeros)
+        cold = looping_rod.solve(*looping_rod_problem)
     np.testing.assert_allclose(guessed.tip_position[[0, 2]] * 1e3, LOOPED_TIP_MM, atol=0.01)
     assert guessed.status is cc.SolveStatus.UNSTABLE and guessed.strategy == "newton"
-    assert guessed.residual_norm <= rod.settings.tolerance and guessed.certificate_margin <= 0
+    assert guessed.residual_norm <= looping_rod.settings.tolerance and guessed.certificate_margin <= 0
     np.testing.assert_allclose(solution.tip_position[[0, 2]] * 1e3, LOAD_PATH_TIP_MM, atol=0.01)
     assert solution.status is cc.SolveStatus.CONVERGED and solution.stable is True
     assert solution.certificate_margin > 0
