@@ -21,7 +21,7 @@ from .models.cosserat import CosseratModel
 from .models.pcc import PCCModel
 from .models.pcs import PCSModel
 from .models.solution import Solution
-from .numerics.newton import SolverSettings
+from .numerics.settings import SolverSettings
 from .numerics.status import SolveStatus
 
 __all__ = [

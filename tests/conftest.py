@@ -112,6 +112,15 @@ def build_dir(tmp_path_factory):
     return tmp_path_factory.getbasetemp() / "ctr_casadi_build"
 
 
+@pytest.fixture
+def compiled(build_dir):
+    """The compiled backend for one test, building in the session's folder (the suite's default,
+    the VM, restored after)."""
+    previous = cc.codegen.backend.configure(backend="c", build_dir=str(build_dir))
+    yield
+    cc.codegen.backend.configure(previous)
+
+
 # --- issue 20's cantilever -------------------------------------------------------------------
 #: A straight rod (OD 0.5 mm, 100 mm, E 70 GPa) under 0.5 N along +x at its tip, F l^2 / EI = 23:
 #: the load path ends at LOAD_PATH_TIP_MM (x, z); direct Newton from a zero guess lands on a

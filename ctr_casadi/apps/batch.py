@@ -176,9 +176,10 @@ def map_solve(model: ShapeModel, Q, W, guesses, threads: int, settings: CodegenS
     function = solve_functions(model, settings)["solve_tip"]
     K, p = len(Q), model.robot.design_vector()
     columns_w = W.T if W.ndim == 2 else np.tile(W[:, None], (1, K))
+    cold = np.full((1, K), float(guesses is None))
     if guesses is None:
         guesses = np.array([model.default_guess(q, columns_w[:, k], p) for k, q in enumerate(Q)]).reshape(K, -1)
-    args = [Q.T, columns_w] + ([] if settings.specialize else [np.tile(p[:, None], (1, K))]) + [guesses.T]
+    args = [Q.T, columns_w] + ([] if settings.specialize else [np.tile(p[:, None], (1, K))]) + [guesses.T, cold]
     named = dict(zip(function.name_out(), _mapped(model, function, settings, K, threads).call(args)))
     z, position, rotation, norm = (named[k] for k in ("z", "tip_position", "tip_rotation", "residual_norm"))
     out = result_arrays(K, model.n_unknowns)

@@ -7,7 +7,7 @@ backend switch), so they render on a headless machine and leave the caller's pyp
   ``reference`` (e.g. the Cosserat solution) each other model's tip gets a sphere (3-D) or circle
   (2-D projection) whose radius is its tip error, as in the paper's Figs. 7, 8 and 14;
 - ``plot_tip_trajectory``: the tip along a followed path, snaps marked;
-- ``plot_path_statistics``: Newton iterations, residual, solve time and stability margin per step;
+- ``plot_path_statistics``: iterations, residual, solve time and stability margin per step;
 - ``plot_path_overview``: the three above in one figure (the CLI's ``--plot``);
 - ``plot_point_cloud``: three projections of many tip positions coloured by a quantity (a
   workspace).
@@ -276,7 +276,8 @@ def plot_tip_trajectory(result, robot: Robot | None = None, *, ax=None, shapes: 
 
 
 def plot_path_statistics(result, *, fig: Figure | None = None, axes=None, title: str | None = None) -> Figure:
-    """Newton iterations, residual norm, solve time and stability margin against the step."""
+    """Iterations (``Solution.iterations``: rootfinder calls or chord steps), residual norm, solve
+    time and stability margin against the step."""
     if len(result) == 0:
         raise ValueError("result has no steps")
     if axes is None:
@@ -287,12 +288,15 @@ def plot_path_statistics(result, *, fig: Figure | None = None, axes=None, title:
     converged = np.array([step.solution.converged for step in result.steps])
     residual = np.maximum(result.residual_norms, 1e-17)  # log axis: an exact zero sits on the floor
     panels = (
-        (result.iterations, "Newton iterations", False),
+        (result.iterations, "iterations\n(Solution.iterations)", False),
         (residual, "residual (max-abs) [1/m]", True),
         (result.solve_times * 1e3, "solve time [ms]", False),
         (result.stability_margins, "stability margin\n(min singular value)", True),
     )
     axes[0].yaxis.set_major_locator(MaxNLocator(5, integer=True))  # iterations are counts
+    counts = np.asarray(result.iterations, dtype=float)
+    if counts.size and np.ptp(counts) < 2:  # constant counts: an integer range around them, not +-5 %
+        axes[0].set_ylim(counts.min() - 1, counts.max() + 1)
     axes[-1].xaxis.set_major_locator(MaxNLocator(8, integer=True))  # so are steps
     for ax, (values, label, log) in zip(axes, panels):
         ax.plot(steps, values, color="#1f77b4", linewidth=0.9, marker=".", markersize=2)

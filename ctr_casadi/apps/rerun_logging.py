@@ -66,7 +66,7 @@ def default_blueprint(robot: Robot) -> rrb.Blueprint:
                 rrb.TimeSeriesView(origin="torsion", name="torsion [1/m]"),
                 rrb.TimeSeriesView(origin="stats", contents="stats/stability_margin", name="stability margin"),
                 rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="stats", contents="stats/iterations", name="Newton iterations"),
+                    rrb.TimeSeriesView(origin="stats", contents="stats/iterations", name="iterations"),
                     rrb.TimeSeriesView(origin="stats", contents="stats/residual_norm", name="residual"),
                     rrb.TimeSeriesView(origin="stats", contents="stats/solve_time_s", name="solve time [s]"),
                 ),

@@ -94,6 +94,7 @@ def tip_solves(generated: GeneratedModel, rows: np.ndarray, Q, W, guesses, out: 
             inputs[slot["q"]][:] = Q[i]
             inputs[slot["w"]][:] = w
             inputs[slot["z0"]][:] = model.default_guess(Q[i], w, p) if guesses is None else guesses[i]
+            inputs[slot["cold_start"]][:] = guesses is None
             workspace.run()
             for name in vectors:
                 out[name][i] = outputs[o[name]]

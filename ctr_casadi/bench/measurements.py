@@ -85,11 +85,12 @@ def c_rows(run: ModelRun) -> dict:
            "C warm step stages 0/1/2": "/".join(str(int((stages == s).sum())) for s in range(3)),
            "warm step vs model.solve tip [um]": float(np.abs(out["tip_position"] - python_tips).max() * 1e6),
            "_warm_step_tips": out["tip_position"]}
-    solve_rows = [run.record(k, z0=run.roots[0] if k == 0 else zeros) for k in range(steps)]
+    solve_rows = [run.record(k, z0=run.roots[0] if k == 0 else zeros, cold_start=0.0) for k in range(steps)]
     stats, _ = run_harness(run.harness, generated, "solve_tip", records(generated, "solve_tip", solve_rows), "warm",
                            settings.repeats)
     row["C solve_tip, warm"] = stats["median_us"]
-    cold = [run.record(k, z0=model.default_guess(*run.inputs[k].values())) for k in range(0, steps, settings.cold_every)]
+    cold = [run.record(k, z0=model.default_guess(*run.inputs[k].values()), cold_start=1.0)
+            for k in range(0, steps, settings.cold_every)]
     stats, _ = run_harness(run.harness, generated, "solve_tip", records(generated, "solve_tip", cold), "cold",
                            settings.repeats)
     row.update({"C cold": stats["median_us"], "C cold converged": f"{stats['converged']}/{len(cold)}"})

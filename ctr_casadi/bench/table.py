@@ -62,7 +62,7 @@ NOTES = [
     "(`GeneratedModel.stepper`, ctypes, z and J carried in C buffers), timed per call.",
     "- *C solve_tip, warm*: the full generated solve (fast_newton, a Jacobian per iteration) from the "
     "previous z; *GeneratedModel.solve*: the full solve from Python returning a `Solution` (ctypes); "
-    "*model.solve*: the Python solve in CasADi's virtual machine (Newton with continuation), warm.",
+    "*model.solve*: the solve Function in CasADi's virtual machine (the generated policy, not compiled), warm.",
     "- *model.solve, warm (default backend)*: `model.solve(actuation, loads, guess=previous.unknowns)` "
     "through the backend `CTR_CASADI_BACKEND` chooses (auto: compiled; `ctr_casadi.codegen.backend`), "
     "i.e. one `WarmStepper` step carrying J plus the input checks and a lazy `Solution`; timed per call "

@@ -83,9 +83,9 @@ def report(sol, args, title: str, robot=None, compare=()) -> int:
         print(f"{title}")
         print(f"  model          {sol.model}")
         print(f"  tip position   ({x:.4f}, {y:.4f}, {z:.4f}) mm")
-        # The generated cold solve (fast_newton) does not count its iterations: it reports -1.
-        iterations = (f"{sol.iterations} Newton iterations" if sol.iterations >= 0
-                      else "iterations not counted by the generated solve")
+        # Solution.iterations: the solve's rootfinder calls (fast_newton does not count its own
+        # Newton iterations), a warm step's chord steps, the Lyapunov loop's iterations
+        iterations = f"{sol.iterations} {'iterations' if sol.strategy == 'lyapunov' else 'rootfinder calls'}"
         print(f"  converged      {sol.converged} (residual {sol.residual_norm:.2e}, {iterations}, "
               f"strategy {sol.strategy})")
         print(f"  status         {sol.status.name}: {sol.reason}")

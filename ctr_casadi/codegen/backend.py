@@ -9,34 +9,37 @@ Importing ``ctr_casadi.codegen`` registers a ``CompiledBackend`` (``register``) 
 * "auto": compiled C when a C compiler is found (``settings.find_compiler``), else the VM with
   ONE ``RuntimeWarning`` per process (shared with ``compile_functions``);
 * "c": compiled C, a ``RuntimeError`` without a compiler;
-* "vm": the VM always (the Python Newton with its continuation, as before).
+* "vm": the VM always: the same solve Function evaluated by CasADi's virtual machine
+  (``vm_library.VMLibrary``), so both backends follow one policy.
 
 Per model, on its first compiled call, ``generate`` finds the library in the hash-keyed build
 cache or builds it -- 10-70 s once, announced by one line on stderr saying where and why
 (``announce``). The library is kept on the model (``served_library.ModelLibrary``). Then:
 
-* ``solve`` without a guess (or with another ``robot``): ``GeneratedModel.solve`` (fast_newton,
-  the load ramp for a cold start under a large load).
+* ``solve`` without a guess (or with another ``robot``): ``GeneratedModel.solve`` (the generated
+  solve with cold_start = 1: fast_newton, the load ramp for a cold start under a large load).
 * ``solve`` with a guess: one ``WarmStepper`` step (``<name>_warm_step``) per thread and model.
   The stepper carries the shooting Jacobian J to the next call when that call's guess is the
   ``unknowns`` this one returned (a path, ``follow_path``); any other guess restarts it with J = 0,
   so the step takes a fresh Jacobian (the result does not depend on earlier calls). The input
   checks are the ones of ``ShapeModel.encode``, done on cached numbers (``FastInputs``).
 * ``stability``: ``<name>_shooting_jacobian``; ``tip_jacobians``: ``<name>_jacobians``.
-* the judgement of a cold solve and of the warm steps that do not continue a vouched-for root
-  (``ModelLibrary.warm_solve`` says which): the stability certificate on the Jacobi fields of
-  ``<name>_states_jacobian`` (the numpy part of ``numerics.certificate`` in Python): a root that
-  fails it is UNSTABLE, as in the VM.
-* a guessed solve (warm step or generated solve) whose root is UNSTABLE is solved again without
-  the guess (``models.cold_resolve``: strategy "cold-resolve+fast-newton..."), except where the
-  cold solve is what ran: a generated solve from an all-zero guess (the C takes it as the cold
-  start: that ABI rule stays) or a warm step whose answer is its cold stage.
+* the judgement of every root the library does not vouch for (a cold or guessed solve, the warm
+  steps that do not continue a vouched-for root: ``ModelLibrary.warm_solve`` says which), on
+  both backends (``_judge``): the shooting Jacobian's det sign and smallest singular value, and
+  the stability certificate on the Jacobi fields (``<name>_states_jacobian`` in C, the graph in
+  the VM; the numpy part of ``numerics.certificate``): a root that fails it is UNSTABLE.
+* a guessed solve whose root is UNSTABLE and was bought by the guess (the direct solve from it,
+  or a warm step's chord or full-solve stage) is solved again without the guess
+  (``models.cold_resolve``: strategy "cold-resolve+fast-newton..."); a root the cold path itself
+  gave (the load ramp, which starts from the unloaded robot solved from zeros, or a warm step's
+  cold stage 3) is not solved a second time.
 
-A compiled solve that does not converge is solved again in the VM (``rescue_in_vm``, on by
-default: the VM's continuation also ramps the tube rotations), so the compiled backend converges
-wherever the VM did. Models without unknowns (PCC) and the paper's Lyapunov loop always run in
-the VM. ``use_library(model, generated)`` serves a model from a library the caller built
-(``generate`` with its own settings); ``using("vm")`` switches backend for a ``with`` block.
+A compiled solve that does not converge is reported as it is: the VM would follow the same
+policy to the same answer. Models without unknowns (PCC) and the paper's Lyapunov loop run their
+own closed form and loop. ``use_library(model, generated)`` serves a model from a library the
+caller built (``generate`` with its own settings); ``using("vm")`` switches backend for a
+``with`` block.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
 from .runtime import GeneratedModel
 from .served_library import ModelLibrary
 from .settings import CodegenSettings, find_compiler
+from .vm_library import VMLibrary
 
 #: Environment variable that chooses the backend when ``BackendSettings.backend`` is None.
 BACKEND_ENV = "CTR_CASADI_BACKEND"
@@ -76,8 +80,6 @@ class BackendSettings:
     the user's cache folder ~/.cache/ctr_casadi)."""
     announce: bool = setting(True, flag())
     """Print one line on stderr when a model's library is built (not found in the cache)."""
-    rescue_in_vm: bool = setting(True, flag())
-    """Solve again in the VM when a compiled solve does not converge (module docstring)."""
 
     def __post_init__(self):
         validate_fields(self)
@@ -139,19 +141,9 @@ def using(backend: str):
 
 
 def codegen_settings(model: ShapeModel) -> CodegenSettings:
-    """The library settings that solve like ``model.settings``: its tolerance, iteration cap,
-    cold-start rule and load-ramp step control (initial steps, corrector iterations, smallest
-    step, the budget of stage solves, the coarse twin and its polish), the ramp only if the model
-    continues."""
-    solver = model.settings
-    return CodegenSettings(tolerance=solver.tolerance, max_iter=solver.max_iter,
-                           cold_start_load_number=solver.cold_start_load_number,
-                           continuation_steps=solver.continuation_steps, corrector_max_iter=solver.corrector_max_iter,
-                           min_continuation_step=solver.min_continuation_step,
-                           max_corrector_ratio=solver.max_corrector_ratio,
-                           coarse_continuation=solver.coarse_continuation,
-                           max_polish_distance=solver.max_polish_distance,
-                           load_continuation_stages=solver.max_continuation_solves if solver.continuation else 0)
+    """The library settings that solve like ``model.settings``: its policy fields
+    (``SolverSettings``, which ``CodegenSettings`` extends), the rest at their defaults."""
+    return CodegenSettings(**vars(model.settings.solver_settings()))
 
 
 def use_library(model: ShapeModel, generated: GeneratedModel | None) -> None:
@@ -188,19 +180,19 @@ class CompiledBackend:
         """``codegen.generate`` (passed in: it lives in the package, which imports this module)."""
         self._lock = threading.Lock()
 
-    def library(self, model: ShapeModel) -> ModelLibrary | None:
-        """The model's library (found or built on first use), or None where the VM runs."""
-        backend = _current[1] if _current else resolved_backend()
-        if backend == "vm":
-            return None
-        served = model.__dict__.get("_compiled_backend")
-        if served is not None:
-            return served
+    def library(self, model: ShapeModel) -> ModelLibrary | VMLibrary | None:
+        """The model's compiled library (found or built on first use), its ``VMLibrary`` where the
+        VM runs, or None for a model without unknowns (its own closed form)."""
         if not (isinstance(model, ShapeModel) and model.n_unknowns):
             return None
-        if find_compiler() is None:
-            _vm_fallback(FunctionBuildSettings(backend=backend), f"the {model.name} model")
-            return None
+        backend = _current[1] if _current else resolved_backend()
+        served = model.__dict__.get("_compiled_backend")
+        if backend == "vm" or (served is None and find_compiler() is None):
+            if backend != "vm":
+                _vm_fallback(FunctionBuildSettings(backend=backend), f"the {model.name} model")
+            return vm_library(model)
+        if served is not None:
+            return served
         with self._lock:
             served = model.__dict__.get("_compiled_backend")
             if served is None:
@@ -220,13 +212,11 @@ class CompiledBackend:
         warm = guess is not None and robot is None and library.warm
         solution = self._solve_judged(model, library, actuation, loads, guess, robot, warm)
         # A guess never buys an unstable root (models.cold_resolve): solved again on the cold path,
-        # unless that is what ran (the generated solve takes an all-zero guess as a cold start).
+        # unless that is what ran (the load ramp from the unloaded robot, a warm step's cold stage).
         if solution is not None and solution.status is SolveStatus.UNSTABLE and guess is not None and not (
-                library.local.cold_ran if warm else not np.any(np.asarray(guess, dtype=float))):
+                library.local.cold_ran if warm else solution.load_continuation):
             cold = self._solve_judged(model, library, actuation, loads, None, robot, False)
             solution = solution if cold is None else cold_resolved(solution, cold)
-        if solution is None or not solution.converged and backend_settings().rescue_in_vm:
-            return None  # ShapeModel.solve goes on in the VM
         return solution
 
     def _solve_judged(self, model, library, actuation, loads, guess, robot, warm: bool):
@@ -234,65 +224,82 @@ class CompiledBackend:
         if warm:
             solution = library.warm_solve(actuation, loads, guess)  # a converged one judged by the step
             if solution.status is SolveStatus.UNSTABLE:
-                self._judge(model, solution, robot)
+                self._judge(model, library, solution, robot)
             return solution
         solution = library.solve(actuation, loads, guess, robot)
         if solution is not None:
-            self._judge(model, solution, robot)
+            self._judge(model, library, solution, robot)
         return solution
 
-    def _judge(self, model, solution, robot) -> None:
-        """``stable``, ``stability_margin`` and the certificate fields of a compiled root, as the
-        VM solve gives them: the exact shooting Jacobian at it (``<name>_shooting_jacobian``: the
-        margin, the det sign) and the stability certificate on the Jacobi fields computed in C
-        (``<name>_states_jacobian``, ``ModelLibrary.certificate``); ``stable`` is det sign ==
-        the reference's and certified. A CONVERGED root that is not stable becomes UNSTABLE (its
-        ``reason`` names where the certificate failed); an UNSTABLE one keeps its status."""
+    def _judge(self, model, library, solution, robot) -> None:
+        """``stable``, ``stability_margin`` and the certificate fields of a root the library
+        returned (``library.judge_point``: the exact shooting Jacobian at it, for the margin and
+        the det sign, and the stability certificate on its Jacobi fields); ``stable`` is det sign
+        == the reference's and certified. The status follows the verdict: a CONVERGED root that is
+        not stable becomes UNSTABLE (its ``reason`` names where the certificate failed), an
+        UNSTABLE one (a warm step's carried matrix) that the exact test finds stable CONVERGED."""
         if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE) or not solution.unknowns.size:
             return
-        point = self._point(model, solution, robot)
+        point = library.point(solution, robot)
         if point is None:
             return
-        library, z, q, w, p = point
-        jacobian = np.array(library.generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p).out("jacobian"))
+        jacobian, checked = library.judge_point(*point)
         solution.stability_margin, sign = stability_margin(jacobian), det_sign(jacobian)
         solution.stable = bool(sign == model.reference_det_sign)
-        checked = library.certificate(z, q, w, p)
         if checked is not None:
             solution.certificate_margin, solution.certificate_failure = checked.margin, checked.failure
             solution.stable = solution.stable and not checked.refuted
         if solution.status is SolveStatus.CONVERGED and not solution.stable:
             solution.status, solution.converged, solution.strategy = SolveStatus.UNSTABLE, False, "failed"
+        elif solution.status is SolveStatus.UNSTABLE and solution.stable and solution.residual_norm <= \
+                library.settings.tolerance:
+            solution.status, solution.converged = SolveStatus.CONVERGED, True
 
-    def _point(self, model, solution, robot):
-        """(library, z, q, w, p) of a solution for the library's functions, or None (the VM runs;
-        a specialized library cannot take another robot)."""
+    def _compiled(self, model, solution, robot):
+        """(library, z, q, w, p) for a compiled library's own functions, or None (the VM runs; a
+        specialized library cannot take another robot)."""
         library = self.library(model)
-        if library is None:
+        if not isinstance(library, ModelLibrary):
             return None
-        generated = library.generated
-        if robot is None:
-            (q, w), p = library.inputs.encode(solution.actuation, solution.loads), generated.design_vector
-        elif generated.specialized:
-            return None
-        else:
-            q, w, p = model.encode(solution.actuation, solution.loads, robot)
-        return library, np.asarray(solution.unknowns, dtype=float).ravel(), q, w, p
+        point = library.point(solution, robot)
+        return None if point is None else (library, *point)
 
     def shooting_jacobian(self, model, solution, robot):
-        point = self._point(model, solution, robot)
-        if point is None:
+        compiled = self._compiled(model, solution, robot)
+        if compiled is None:
             return None
-        library, z, q, w, p = point
+        library, z, q, w, p = compiled
         workspace = library.generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p)
         return np.array(workspace.out("jacobian"))
 
     def tip_jacobians(self, model, solution, robot):
         library = self.library(model)
-        if library is None or not library.generated.settings.with_jacobians or (
+        if not isinstance(library, ModelLibrary) or not library.generated.settings.with_jacobians or (
                 robot is not None and library.generated.specialized):
             return None
         return library.generated.tip_jacobians(solution, robot)
+
+
+def vm_library(model: ShapeModel) -> VMLibrary:
+    """The model's ``VMLibrary`` under its settings as they are now (``codegen_settings``; a
+    new one when they changed)."""
+    settings = codegen_settings(model)
+    served = model.__dict__.get("_vm_library")
+    if served is None or served.settings != settings:
+        served = model.__dict__["_vm_library"] = VMLibrary(model, settings)
+    return served
+
+
+def solve_without_cold_resolve(model: ShapeModel, actuation, loads=None, guess=None, robot=None):
+    """What ``model.solve`` returns before a guessed UNSTABLE root is solved again cold
+    (``models.cold_resolve``): the one judged solve (a warm step or the generated solve) of the
+    backend that runs now, e.g. to see the root a guess alone buys."""
+    served = backends.registered()
+    library = served.library(model) if isinstance(served, CompiledBackend) else None
+    if library is None:
+        raise ValueError(f"the {model.name} model has no solve policy to run (no unknowns)")
+    warm = guess is not None and robot is None and library.warm
+    return served._solve_judged(model, library, actuation, loads, guess, robot, warm)
 
 
 def compiled_library(model: ShapeModel) -> GeneratedModel | None:
@@ -300,7 +307,7 @@ def compiled_library(model: ShapeModel) -> GeneratedModel | None:
     for ``model.solve``), or None where the VM runs (backend "vm", no compiler, no unknowns)."""
     backend = backends.registered()
     library = backend.library(model) if isinstance(backend, CompiledBackend) else None
-    return None if library is None else library.generated
+    return library.generated if isinstance(library, ModelLibrary) else None
 
 
 def register(generate) -> CompiledBackend:

@@ -47,17 +47,18 @@ def _guess_text(plan: LibraryPlan) -> str:
     if not plan.model.n_unknowns:
         return "This model has no unknowns (a closed form): z0 is empty and ignored."
     if not settings.load_continuation_stages:
-        return ("Every z0 is a guess for fast_newton, an all-zero one (zero bending moment and torsion, the "
-                "ctr_casadi default guess) included; this export has no load ramp (load_continuation_stages = 0): "
-                "a failed solve is reported, not retried.")
-    return (f"An all-zero z0 (every entry exactly 0: zero bending moment and torsion, the ctr_casadi default guess) "
-            f"is a **cold start**: if the load number (F l^2 / EI of the loads, the graph's own measure) exceeds "
+        return ("`cold_start` nonzero starts from zero bending moment and torsion (z0 ignored); otherwise z0 is "
+                "the guess for fast_newton. This export has no load ramp (load_continuation_stages = 0): a failed "
+                "solve is reported, not retried.")
+    return (f"The solves take `z0` and `cold_start`. `cold_start` nonzero is a **cold start**: z0 is ignored "
+            f"(it may be NULL) and the solve starts from zero bending moment and torsion (the ctr_casadi default "
+            f"guess); if the load number (F l^2 / EI of the loads, the graph's own measure) exceeds "
             f"{settings.cold_start_load_number:g}, direct Newton is not tried (from zero it can converge to an "
-            "unstable, looped equilibrium): the unloaded robot is solved from z0 and the load followed by the "
+            "unstable, looped equilibrium): the unloaded robot is solved and the load followed by the "
             f"adaptive ramp (at most {settings.load_continuation_stages} stage solves; status BRANCH_CHANGED if it "
-            "falls short; load_continuation = 1). Under a smaller load an all-zero z0 is an ordinary guess. Any "
-            "z0 (e.g. the previous step's z, a warm start) goes to fast_newton first; if that does not converge, "
-            "or lands on the unstable branch under a load, the same ramp runs from z0 as the fallback.")
+            "falls short; load_continuation = 1). `cold_start` = 0 makes z0 a guess, whatever its values (an "
+            "all-zero z0 too): it goes to fast_newton first; if that does not converge, or lands on the unstable "
+            "branch under a load, the same ramp from the unloaded robot runs as the fallback.")
 
 
 def readme_fields(plan: LibraryPlan) -> dict:

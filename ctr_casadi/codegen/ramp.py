@@ -1,26 +1,36 @@
-"""The generated load ramp: the Python continuation (``numerics.continuation.follow``) written as
-a fold of stage attempts, so that a generated cold solve follows the load as the Python one does.
+"""The load ramp of the solve policy: natural-parameter continuation in the load, written as a
+fold of stage attempts (the one continuation loop of the package; ``model.solve`` runs it
+compiled or in the VM).
 
-``ramp(z_start, q, w0, w1, p) -> (z, reached, solves)`` moves the load from w0 (solved by z_start)
-to w1. It carries
+Why the rules: along a smooth branch the tangent prediction's error is second order in the step
+and the step first order, so a corrector that lands far from its prediction has jumped to another
+branch (across two folds the det sign flips twice and the sign test alone passes it); a step
+that cannot be made small enough to stay on the branch means a fold of the load path (the robot
+snaps) or a fork at a symmetric actuation, where the branch followed turns unstable and which of
+its two mirror images the robot takes is not decided by the model, so no side is picked.
+
+``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves)`` moves the problem from (q0, w0)
+(solved by z_start) to (q1, w1): the load ramp (q0 = q1: the load from the unloaded robot) and the
+rotation ramp (w0 = w1: the tube rotations from the untwisted robot, ``codegen.solve``). It carries
 
     S = [t, dt, done, failed, solves, sign0, z, dz/dt]
 
 through ``load_continuation_stages`` attempts (``Function.fold``: a loop in C, its size does not
 grow with the count), each a short-circuiting conditional that is skipped once the ramp reached
-t = 1 or failed. An attempt, with the rules of the Python continuation:
+t = 1 or failed. An attempt:
 
-    t_next = min(1, t + dt); w = w0 + t_next (w1 - w0)
+    t_next = min(1, t + dt); (q, w) = (q0, w0) + t_next (q1 - q0, w1 - w0)
     z_pred = z + (t_next - t) dz/dt                         (the exact tangent at z)
     z_try  = fast_newton(z_pred) with at most ``corrector_max_iter`` iterations
     accepted iff max|r(z_try)| <= tolerance, finite, sign det(dr/dz)(z_try) == sign0 (the start's)
-             and max|z_try - z_pred| <= ratio (max|z_pred - z| + floor)   (``continuation``)
-    accepted: t, z, dz/dt = t_next, z_try, -J(z_try)^-1 dr/dw (w1 - w0); dt = min(1.5 dt, 1 - t)
+             and max|z_try - z_pred| <= ratio (max|z_pred - z| + floor)
+    accepted: t, z, dz/dt = t_next, z_try, -J(z_try)^-1 dr/d(q, w) (q1 - q0, w1 - w0);
+              dt = min(1.5 dt, 1 - t)
     rejected: dt = dt / 2, and the ramp fails once dt < ``min_continuation_step``
 
 The first step is 1 / ``continuation_steps``. The det sign comes from a factorization
-(``det_sign``), the Jacobian from the rootfinder's own Jacobian Function (the same C), dr/dw (w1 -
-w0) from one forward derivative of the residual graph.
+(``det_sign``), the Jacobian from the rootfinder's own Jacobian Function (the same C), dr/d(q, w)
+(q1 - q0, w1 - w0) from one forward derivative of the residual graph.
 """
 
 from __future__ import annotations
@@ -28,12 +38,15 @@ from __future__ import annotations
 import casadi as ca
 
 from ..models.base import ShapeModel
-from ..numerics.continuation import DISTANCE_FLOOR
 from ..numerics.convergence import symbolic_all_finite, symbolic_is_converged, symbolic_residual_norm
 from .det_sign import dense_inverse, det_sign
 from .settings import CodegenSettings
 
 _STATE = ("t", "dt", "done", "failed", "solves", "sign0")
+
+#: The corrector distance allowed on top of the ratio, relative to 1 + max|z_last| (what a
+#: tangent of zero - a load that does not move the root - still lets the corrector move).
+DISTANCE_FLOOR = 1e-6
 
 
 def _slices(n_z: int) -> dict:
@@ -50,21 +63,22 @@ def root_test(jacobian_and_residual: ca.Function, tolerance: float, z, q, w, p):
     return ok, det_sign(jacobian), jacobian
 
 
-def load_rate_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
-    """``rate(z, q, w, p, dw) = d residual / d w . dw``: one forward derivative of the residual
-    graph (the generated C of the graph's forward mode)."""
+def path_rate_function(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """``rate(z, q, w, p, dq, dw) = d residual / d(q, w) . (dq, dw)``: one forward derivative of
+    the residual graph (the generated C of the graph's forward mode)."""
     graph = model.graph_with_directions(settings.derivative_directions, residual_only=True)
     z, q, w, p = (ca.MX.sym(graph.name_in(k), graph.sparsity_in(k)) for k in range(4))
-    dw = ca.MX.sym("dw", graph.sparsity_in(2))
-    return ca.Function(model.name + "_load_rate", [z, q, w, p, dw], [ca.jtimes(graph(z, q, w, p), w, dw)])
+    dq, dw = ca.MX.sym("dq", graph.sparsity_in(1)), ca.MX.sym("dw", graph.sparsity_in(2))
+    rate = ca.jtimes(graph(z, q, w, p), ca.vertcat(q, w), ca.vertcat(dq, dw))
+    return ca.Function(model.name + "_path_rate", [z, q, w, p, dq, dw], [rate])
 
 
-def _tangent(inverse: ca.Function, rate: ca.Function, jacobian, sign, z, q, w, p, dw):
-    """dz/dt = -J^-1 dr/dw . dw at a root z (``continuation``); zero where det J has sign 0 or
-    the tangent is not finite (the predictor is then the last root, as in the Python loop).
-    ``inverse`` never fails (``det_sign.dense_inverse``): an MX linear solve would make a
+def _tangent(inverse: ca.Function, rate: ca.Function, jacobian, sign, z, q, w, p, dq, dw):
+    """dz/dt = -J^-1 dr/d(q, w) . (dq, dw) at a root z (module docstring); zero where det J has
+    sign 0 or the tangent is not finite (the predictor is then the last root, as a secant's first
+    step). ``inverse`` never fails (``det_sign.dense_inverse``): an MX linear solve would make a
     near-singular J abort the whole evaluation in CasADi's virtual machine."""
-    tangent = -inverse(jacobian) @ rate(z, q, w, p, dw)
+    tangent = -inverse(jacobian) @ rate(z, q, w, p, dq, dw)
     usable = ca.logic_and(sign != 0, symbolic_all_finite(tangent))
     return ca.if_else(usable, tangent, ca.DM.zeros(z.sparsity()))
 
@@ -80,22 +94,22 @@ def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Functio
     at = _slices(n_z)
     size = at["tangent"].stop
     graph = model.graph
-    n_c = graph.size1_in(1) + 2 * graph.size1_in(2) + graph.size1_in(3)
+    n_c = 2 * graph.size1_in(1) + 2 * graph.size1_in(2) + graph.size1_in(3)
 
     def symbols():
         return ca.MX.sym("S", size), ca.MX.sym("c", n_c)
 
     def split(c):
         nq, nw = graph.size1_in(1), graph.size1_in(2)
-        return c[:nq], c[nq:nq + nw], c[nq + nw:nq + 2 * nw], c[nq + 2 * nw:]
+        return c[:nq], c[nq:2 * nq], c[2 * nq:2 * nq + nw], c[2 * nq + nw:2 * nq + 2 * nw], c[2 * nq + 2 * nw:]
 
     S, c = symbols()
-    q, w0, w1, p = split(c)
+    q0, q1, w0, w1, p = split(c)
     g = {name: S[s] for name, s in at.items()}
     t, dt, z = g["t"], g["dt"], g["z"]
     t_next = ca.fmin(1, t + dt)
     z_pred = z + (t_next - t) * g["tangent"]
-    w = w0 + t_next * (w1 - w0)
+    q, w = q0 + t_next * (q1 - q0), w0 + t_next * (w1 - w0)
     z_try = corrector(z_pred, q, w, p)
     converged, sign, jacobian = test(z_try, q, w, p)
     close = _inf_norm(z_try - z_pred) <= settings.max_corrector_ratio * (
@@ -104,7 +118,7 @@ def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Functio
     t_new = ca.if_else(ok, t_next, t)
     dt_new = ca.if_else(ok, ca.if_else(t_new < 1, ca.fmin(1.5 * dt, 1 - t_new), dt), dt / 2)
     done = t_new >= 1
-    tangent_try = _tangent(inverse, rate, jacobian, sign, z_try, q, w, p, w1 - w0)
+    tangent_try = _tangent(inverse, rate, jacobian, sign, z_try, q, w, p, q1 - q0, w1 - w0)
     values = {"t": t_new, "dt": dt_new, "done": done,
               "failed": ca.logic_and(ca.logic_not(done), dt_new < settings.min_continuation_step),
               "solves": g["solves"] + 1, "sign0": g["sign0"], "z": ca.if_else(ok, z_try, z),
@@ -121,33 +135,32 @@ def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Functio
 
 def ramp_function(model: ShapeModel, settings: CodegenSettings, corrector: ca.Function,
                   jacobian_and_residual: ca.Function) -> ca.Function:
-    """``ramp(z_start, q, w0, w1, p) -> (z, reached, solves)`` (module docstring); ``corrector`` is
-    fast_newton with ``corrector_max_iter`` iterations, ``jacobian_and_residual`` (z, q, w, p) ->
-    (dr/dz, r)."""
+    """``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves)`` (module docstring);
+    ``corrector`` is fast_newton with ``corrector_max_iter`` iterations, ``jacobian_and_residual``
+    (z, q, w, p) -> (dr/dz, r)."""
     cache = model.__dict__.setdefault("_codegen_ramps", {})
-    key = (settings.tolerance, settings.corrector_max_iter, settings.load_continuation_stages,
-           settings.continuation_steps, settings.min_continuation_step, settings.max_corrector_ratio,
-           settings.derivative_directions)
+    key = settings.solver_settings()
     if key in cache:
         return cache[key]
 
     def test(z, q, w, p):
         return root_test(jacobian_and_residual, settings.tolerance, z, q, w, p)
 
-    rate, inverse = load_rate_function(model, settings), dense_inverse(model.name, model.n_unknowns)
+    rate, inverse = path_rate_function(model, settings), dense_inverse(model.name, model.n_unknowns)
     attempt = _attempt(model, settings, corrector, test, rate, inverse)
     folded = attempt.fold(settings.load_continuation_stages)
     graph, n_z = model.graph, model.n_unknowns
-    z_start, q = ca.MX.sym("z_start", n_z), ca.MX.sym("q", graph.sparsity_in(1))
-    w0, w1, p = ca.MX.sym("w0", graph.sparsity_in(2)), ca.MX.sym("w1", graph.sparsity_in(2)), ca.MX.sym(
-        "p", graph.sparsity_in(3))
-    _, sign0, jacobian0 = test(z_start, q, w0, p)
-    tangent0 = _tangent(inverse, rate, jacobian0, sign0, z_start, q, w0, p, w1 - w0)
+    z_start = ca.MX.sym("z_start", n_z)
+    q0, q1 = ca.MX.sym("q0", graph.sparsity_in(1)), ca.MX.sym("q1", graph.sparsity_in(1))
+    w0, w1 = ca.MX.sym("w0", graph.sparsity_in(2)), ca.MX.sym("w1", graph.sparsity_in(2))
+    p = ca.MX.sym("p", graph.sparsity_in(3))
+    _, sign0, jacobian0 = test(z_start, q0, w0, p)
+    tangent0 = _tangent(inverse, rate, jacobian0, sign0, z_start, q0, w0, p, q1 - q0, w1 - w0)
     start = ca.vertcat(0, 1.0 / settings.continuation_steps, 0, 0, 0, sign0, z_start, tangent0)
-    context = ca.repmat(ca.vertcat(q, w0, w1, p), 1, settings.load_continuation_stages)
+    context = ca.repmat(ca.vertcat(q0, q1, w0, w1, p), 1, settings.load_continuation_stages)
     final = folded(start, context)
     at = _slices(n_z)
-    cache[key] = ca.Function(model.name + "_ramp", [z_start, q, w0, w1, p],
+    cache[key] = ca.Function(model.name + "_ramp", [z_start, q0, q1, w0, w1, p],
                              [final[at["z"]], final[at["done"]], final[at["solves"]]],
-                             ["z_start", "q", "w0", "w1", "p"], ["z", "reached", "solves"])
+                             ["z_start", "q0", "q1", "w0", "w1", "p"], ["z", "reached", "solves"])
     return cache[key]

@@ -29,10 +29,11 @@ from .build import Build
 from .ctypes_api import CompiledFunction, Workspace
 from .settings import CodegenSettings
 from .stepper import WarmStepper
+from .vm_library import strategy_of
 
 #: Outputs of ``<name>_solve`` that are not model extras.
 _SOLVE_OUTPUTS = ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
-                  "load_continuation", "status", "invalid_input_bits")
+                  "load_continuation", "status", "invalid_input_bits", "solves")
 
 
 class TipSolve(NamedTuple):
@@ -141,28 +142,28 @@ class GeneratedModel:
         ``LazySolution``: the state arrays are unpacked from the returned state matrix when first
         read).
 
-        ``iterations`` is -1: fast_newton does not report its iteration count. The generated
-        fallback is the adaptive load ramp (``codegen.ramp``); ``status`` is the generated one
-        (``stable`` from it, ``stability_margin`` nan: not computed in C); a failed solve comes
-        back with ``converged=False`` and strategy "failed".
+        ``iterations`` counts the solve's rootfinder calls (fast_newton does not report its
+        Newton iterations). The generated fallback is the adaptive load ramp (``codegen.ramp``);
+        ``status`` is the generated one (``stable`` from it, ``stability_margin`` nan: not
+        computed in C); a failed solve comes back with ``converged=False`` and strategy "failed".
         """
         q, w, p, z0 = self._inputs(actuation, loads, guess, robot)
         start = time.perf_counter()
-        workspace = self.evaluate("solve", q=q, w=w, p=p, z0=z0)
+        workspace = self.evaluate("solve", q=q, w=w, p=p, z0=z0, cold_start=float(guess is None))
         elapsed = time.perf_counter() - start
         out = dict(zip(workspace.function.name_out, workspace.outputs))
         converged = bool(out["converged"][0] > 0.5)
         status = SolveStatus(int(out["status"][0]))
-        strategy = "fast-newton+load-continuation" if out["load_continuation"][0] > 0.5 else "fast-newton"
+        ramp = bool(out["load_continuation"][0] > 0.5)
         # The state matrix's nonzeros, copied now and scattered into the matrix only when read.
         states, pattern = out["states"].copy(), workspace.function.sparsity_out[workspace.function.index_out("states")]
         extras = add_derived_extras({name: np.array(workspace.out(name)) for name in out if name not in _SOLVE_OUTPUTS})
         return LazySolution.deferred(
             lambda: pattern.dense(states), self.model.state_fields, model=self.model.name,
             tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),
-            converged=converged, status=status, residual_norm=float(out["residual_norm"][0]), iterations=-1,
-            stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
-            unknowns=out["z"].copy(), strategy=strategy if converged else "failed", solve_time_s=elapsed,
+            converged=converged, status=status, residual_norm=float(out["residual_norm"][0]),
+            iterations=int(out["solves"][0]), stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
+            unknowns=out["z"].copy(), strategy=strategy_of(ramp, converged), load_continuation=ramp, solve_time_s=elapsed,
             actuation=actuation, loads=loads, extras=extras)
 
     def solve_tip(self, q, w, guess=None) -> TipSolve:
@@ -175,7 +176,7 @@ class GeneratedModel:
         if w.shape != (self.model.load_size,):
             raise ValueError(f"w must be a load vector of {self.model.load_size} numbers, got shape {w.shape}")
         z0 = self.model.default_guess(q, w, self._design) if guess is None else self.model._check_guess(guess)
-        workspace = self.evaluate("solve_tip", q=q, w=w, p=self._design, z0=z0)
+        workspace = self.evaluate("solve_tip", q=q, w=w, p=self._design, z0=z0, cold_start=float(guess is None))
         out = dict(zip(workspace.function.name_out, workspace.outputs))
         return TipSolve(out["z"].copy(), out["tip_position"].copy(), np.array(workspace.out("tip_rotation")),
                         float(out["residual_norm"][0]), bool(out["converged"][0] > 0.5),

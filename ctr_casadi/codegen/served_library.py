@@ -118,9 +118,8 @@ class ModelLibrary:
             stepper.reset(self.model._check_guess(guess))
         (z, tip_position, tip_rotation, _), (_, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
         status, last = _STATUS_BY_VALUE[int(status[0])], int(stage[0])
-        # whether the step's answer is the cold solve's (stage 3: codegen.warm_step; stage 2 from an
-        # all-zero guess, which the generated solve takes as the cold start): read by the backend
-        self.local.cold_ran = last == 3 or (last == 2 and not np.any(np.asarray(guess, dtype=float)))
+        # whether the step's answer is the cold solve's (stage 3, codegen.warm_step): read by the backend
+        self.local.cold_ran = last == 3
         if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None
             self.inputs.reject(actuation, loads)
@@ -142,6 +141,27 @@ class ModelLibrary:
             values.update(certificate_margin=checked.margin, certificate_failure=checked.failure,
                           stable=not checked.refuted)
         return self.make_solution(point.states, point.margin if judged else None, values)
+
+    @property
+    def settings(self):
+        """The library's ``CodegenSettings``."""
+        return self.generated.settings
+
+    def point(self, solution, robot):
+        """(z, q, w, p) of a solution for the library's functions, or None (a specialized library
+        cannot take another robot)."""
+        if robot is None:
+            (q, w), p = self.inputs.encode(solution.actuation, solution.loads), self.generated.design_vector
+        elif self.generated.specialized:
+            return None
+        else:
+            q, w, p = self.model.encode(solution.actuation, solution.loads, robot)
+        return np.asarray(solution.unknowns, dtype=float).ravel(), q, w, p
+
+    def judge_point(self, z, q, w, p):
+        """(shooting Jacobian, stability certificate or None) at unknowns z, computed in C."""
+        workspace = self.generated.evaluate("shooting_jacobian", z=z, q=q, w=w, p=p)
+        return np.array(workspace.out("jacobian")), self.certificate(z, q, w, p)
 
     def certificate(self, z, q, w, p):
         """The stability certificate (``models.certificate``) of unknowns z at (q, w, p) on the

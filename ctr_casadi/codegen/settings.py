@@ -16,7 +16,8 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..description.validation import count, flag, number, optional, positive, setting, text, validate_fields, words
+from ..description.validation import count, flag, optional, setting, text, words
+from ..numerics.settings import SolverSettings
 
 #: Environment variable that overrides the C compiler flags (a shell-quoted string).
 CFLAGS_ENV = "CTR_CASADI_CFLAGS"
@@ -30,13 +31,10 @@ DEFAULT_CFLAGS = ("-O3", "-fPIC", "-shared")
 
 
 @dataclass(frozen=True)
-class CodegenSettings:
-    """How the generated solve iterates and how the library is compiled."""
+class CodegenSettings(SolverSettings):
+    """The solve policy (every field of ``SolverSettings``, inherited: ``model.solve`` runs the
+    same Functions in the VM) and what to generate and how to compile it."""
 
-    tolerance: float = setting(1e-9, positive())
-    """Max-abs residual [1/m] below which fast_newton stops and the result counts as converged."""
-    max_iter: int = setting(30, count(1))
-    """Newton iterations allowed in the generated solve (fast_newton's own default is 1000)."""
     specialize: bool = setting(False, flag())
     """Embed the model robot's design vector as constants (no ``p`` input)."""
     with_jacobians: bool = setting(True, flag())
@@ -46,40 +44,6 @@ class CodegenSettings:
     ``-O3 -fPIC -shared``."""
     compiler: str | None = setting(None, optional(text()))
     """C compiler; None means ``$CTR_CASADI_CC`` if set, else gcc (or cc)."""
-    load_continuation_stages: int = setting(64, count(0))
-    """If the first fast_newton solve fails (or lands on the unstable branch under load), solve the
-    unloaded robot and follow the load with the adaptive ramp (``codegen.ramp``: step halving on a
-    failed stage, the Python continuation's acceptance rules) of at most this many stage solves
-    (0: no fallback). Only failed solves pay for it; the C size does not grow with it (a loop).
-    The budget is per ramp: where the coarse twin's ramp and polish do not count
-    (``coarse_continuation``), the ramp on the model itself has its own."""
-    continuation_steps: int = setting(4, count(1))
-    """First ramp step = 1 / this (``SolverSettings.continuation_steps``)."""
-    corrector_max_iter: int = setting(6, count(1))
-    """A ramp stage counts only if fast_newton converges within this many iterations
-    (``SolverSettings.corrector_max_iter``)."""
-    min_continuation_step: float = setting(1e-3, number(0.0, 1.0, low_open=True))
-    """The ramp fails (status BRANCH_CHANGED) once its step is below this fraction of the load
-    (``SolverSettings.min_continuation_step``)."""
-    max_corrector_ratio: float = setting(0.5, positive())
-    """A ramp stage whose corrector lands farther from the tangent prediction than this times (the
-    predictor step + the floor) is rejected (``SolverSettings.max_corrector_ratio``)."""
-    coarse_continuation: bool = setting(True, flag())
-    """Run the ramp on the model's coarse twin and polish on the model, falling back to the ramp
-    on the model itself (``SolverSettings.coarse_continuation``)."""
-    max_polish_distance: float = setting(0.1, positive())
-    """How far the polish may move the coarse twin's root, relative to 1 + its max-abs
-    (``SolverSettings.max_polish_distance``)."""
-    cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
-    """As ``SolverSettings.cold_start_load_number``: with an all-zero guess z0 and a load number
-    (``ShapeModel.load_number_function``) above this, the direct fast_newton result is not used and
-    the load ramp runs instead (direct Newton from zero can converge to another, unstable branch).
-    Only with ``load_continuation_stages`` > 0; ``inf`` disables it."""
-    chord_iterations: int = setting(0, count(0))
-    """If > 0, try a chord Newton first (the Jacobian at the guess only, then this many
-    residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
-    for warm starts (one Jacobian instead of one per iteration); the result then agrees with the
-    Python solve to the tolerance, not to rounding. 0 (default): fast_newton only."""
     tip_jacobian_directions: int = setting(2, count(1))
     """``derivative_directions`` of the generated tip Jacobians (``<name>_jacobians``), which
     differentiate in 2n + 6 + n_z directions: all at once makes the largest part of the C file."""
@@ -113,13 +77,6 @@ class CodegenSettings:
     """Configurations per call of ``<name>_batch_chain`` (its inputs are 2n x ``batch_block`` and
     n_w x ``batch_block``). The mapped warm step keeps every carried Jacobian, n_z^2 doubles per
     configuration of the block, in its work memory; 256 keeps it under 1 MB."""
-    derivative_directions: int = setting(2, count(1))
-    """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
-    generated for this many directions at once and called repeatedly. Measured on the Cosserat
-    graph (MX + mapaccum): 2 gives ~3x smaller C and a faster Jacobian than all directions at once."""
-
-    def __post_init__(self):
-        validate_fields(self)
 
     def resolved_cflags(self) -> tuple[str, ...]:
         """``cflags``, else ``$CTR_CASADI_CFLAGS`` (shell-split), else ``DEFAULT_CFLAGS``."""

@@ -12,11 +12,12 @@ against ``model.reference_det_sign``, and from them the ``status`` (``numerics.s
 
 If that first solve fails or finds a loaded root on the unstable branch, a short-circuiting
 fallback solves the unloaded robot from the guess and follows the load with the adaptive ramp of
-``codegen.ramp`` (the Python continuation's rules), then polishes at the full load; on the
-model's coarse twin first where it has one (``_load_ramp``). If the guess
-is all zeros and the load number exceeds ``cold_start_load_number`` (the Python solve's cold-start
-policy), the first solve is skipped (not computed) and the fallback runs directly; the ``load_continuation`` output says it was used, and a ramp that fell short is
-BRANCH_CHANGED.
+``codegen.ramp``), then polishes at the full load; on the
+model's coarse twin first where it has one (``_load_ramp``). The unloaded
+solve of the fallback starts from the cold guess (zeros), not from z0. On a cold start (input
+``cold_start`` nonzero: z0 is ignored) under a load number above ``cold_start_load_number``, the
+first solve is skipped (not computed) and the fallback runs directly; the ``load_continuation``
+output says it was used, and a ramp that fell short is BRANCH_CHANGED.
 
 With ``chord_iterations`` > 0 a chord Newton (one Jacobian at the guess) runs first, and the
 fast_newton path above only if the chord misses the tolerance or the stable branch.
@@ -28,7 +29,7 @@ import casadi as ca
 
 from ..layout.validity import validity_function
 from ..models.base import ShapeModel
-from ..numerics.convergence import symbolic_is_converged, symbolic_residual_norm
+from ..numerics.convergence import symbolic_all_finite, symbolic_is_converged, symbolic_residual_norm
 from ..numerics.status import SolveStatus, status_expression
 from .det_sign import det_sign
 from .ramp import ramp_function, root_test
@@ -55,7 +56,7 @@ def rootfinder(model: ShapeModel, settings: CodegenSettings, max_iter: int | Non
             model.name + "_fast_newton" + suffix,
             "fast_newton",
             model.graph_with_directions(settings.derivative_directions, residual_only=True),
-            # abstolStep = 0: stop on the residual only, the same criterion as the Python solver.
+            # abstolStep = 0: stop on the residual only, the one convergence rule (numerics.convergence).
             # error_on_fail=False: in the virtual machine a failed solve must come back flagged, as in C.
             {"abstol": settings.tolerance, "abstolStep": 0.0, "max_iter": max_iter, "error_on_fail": False},
         )
@@ -135,32 +136,64 @@ def _judged(model: ShapeModel, settings: CodegenSettings, z, q, w, p, ramp_faile
     return [*rest, norm, status == int(SolveStatus.CONVERGED), status]
 
 
-def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
-    """fast_newton on the unloaded robot from z0, then the adaptive load ramp (``codegen.ramp``)
-    from its root if it converged (short-circuit). Returns (z at the end of the ramp, reached: the
-    unloaded solve converged and the ramp got to the full load)."""
+def _untwisted(model: ShapeModel, q):
+    """q with every alpha set to alpha_1 (no relative rotation: the easy start of the rotation ramp)."""
+    n = model.n_tubes
+    return ca.vertcat(ca.repmat(q[0], n, 1), q[n:])
+
+
+def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, p, ramp: ca.Function):
+    """The start of the load ramp: fast_newton on the unloaded robot ``w_free`` from z0; if that
+    does not converge (a robot near a snap of its own), the tube rotations ramped in from the
+    untwisted robot (``_untwisted``, solved from z0) by the same ramp and polished at q
+    (short-circuit: only a failed unloaded solve pays). Returns (z, converged, rootfinder calls)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
-    w_free = _unloaded(model, w)
     z_free = solve(z0, q, w_free, p)
     free_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
+    inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w_free.sparsity()),
+              ca.MX.sym("p", p.sparsity())]
+    z_s, q_s, w_s, p_s = inputs
+    q_easy = _untwisted(model, q_s)
+    z_easy = solve(z_s, q_easy, w_s, p_s)
+    easy_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_easy, q_easy, w_s, p_s)
+    z_turned, turned, stages = ramp(z_easy, q_easy, q_s, w_s, w_s, p_s)
+    z_polished = solve(z_turned, q_s, w_s, p_s)
+    polished_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_polished, q_s, w_s, p_s)
+    rotated = [z_polished, ca.logic_and(ca.logic_and(easy_ok, turned), polished_ok), 3 + stages]
+    names = (model.name + "_rotation_switch", model.name + "_rotation_ramp", model.name + "_rotation_skip")
+    switch = short_circuit(names, inputs, rotated, [inputs[0], ca.MX(1), ca.MX(1)], "free")
+    z_free, free_ok, solves = switch(free_ok, z0, q, w_free, p, z_free, ca.MX(1), ca.MX(1))
+    return z_free, free_ok, solves
+
+
+def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
+    """The unloaded robot's root (``_unloaded_root``), then the adaptive load ramp
+    (``codegen.ramp``) from it if it converged (short-circuit). Returns (z at the end of the ramp,
+    reached: the unloaded solve converged and the ramp got to the full load, rootfinder calls:
+    the unloaded solves and the ramps' stage solves)."""
+    solve = rootfinder(model, settings)
+    jacobian_and_residual = solve.get_function("jac_g_x")
     corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
     ramp = ramp_function(model, settings, corrector, jacobian_and_residual)
+    w_free = _unloaded(model, w)
+    z_free, free_ok, free_solves = _unloaded_root(model, settings, z0, q, w_free, p, ramp)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
               ca.MX.sym("p", p.sparsity())]
-    z_end, reached, _ = ramp(inputs[0], inputs[1], _unloaded(model, inputs[2]), inputs[2], inputs[3])
+    z_end, reached, solves = ramp(inputs[0], inputs[1], inputs[1], _unloaded(model, inputs[2]), inputs[2], inputs[3])
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
-    switch = short_circuit(names, inputs, [z_end, reached], [inputs[0], ca.MX(0)], "start")
-    z_end, reached = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0))
-    return z_end, ca.logic_and(free_ok, reached)
+    switch = short_circuit(names, inputs, [z_end, reached, solves], [inputs[0], ca.MX(0), ca.MX(0)], "start")
+    z_end, reached, solves = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0))
+    return z_end, ca.logic_and(free_ok, reached), free_solves + solves
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
     """``_ramped`` on the model itself, then fast_newton at the full load: ``_judged`` outputs,
-    BRANCH_CHANGED where the unloaded solve or the ramp failed."""
-    z_end, reached = _ramped(model, settings, z0, q, w, p)
-    return _judged(model, settings, rootfinder(model, settings)(z_end, q, w, p), q, w, p,
-                   ramp_failed=ca.logic_not(reached))
+    BRANCH_CHANGED where the unloaded solve or the ramp failed, then the rootfinder calls."""
+    z_end, reached, solves = _ramped(model, settings, z0, q, w, p)
+    judged = _judged(model, settings, rootfinder(model, settings)(z_end, q, w, p), q, w, p,
+                     ramp_failed=ca.logic_not(reached))
+    return [*judged, solves + 1]
 
 
 def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -169,11 +202,11 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     by fast_newton of at most ``corrector_max_iter`` iterations. The ramp on the model itself
     then runs only if the polish does not count: not CONVERGED (the det sign included), or
     farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root
-    (``NewtonSolver._coarse_continuation``, short-circuit)."""
+    (short-circuit). The last output counts the rootfinder calls of every ramp and polish that ran."""
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
-    z_coarse, coarse_reached = _ramped(twin, settings, z0, q, w, p)  # the same q, w, p layouts
+    z_coarse, coarse_reached, twin_solves = _ramped(twin, settings, z0, q, w, p)  # the same q, w, p layouts
     polish = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
     polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached))
     moved = ca.norm_inf(polished[0] - z_coarse)
@@ -181,25 +214,27 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
                           moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_coarse)))
     inputs = solve_inputs(model.graph)
     names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
-    switch = short_circuit(names, inputs, _ramp_on_model(model, settings, *inputs), polished, "twin")
-    return list(switch(counts, z0, q, w, p, *polished))
+    switch = short_circuit(names, inputs, _ramp_on_model(model, settings, *inputs), polished, "twin",
+                           keep_extra=(ca.MX(0),))
+    *judged, model_solves = switch(counts, z0, q, w, p, *polished)
+    return [*judged, twin_solves + 1 + model_solves]
 
 
-def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p, cold) -> list:
     """fast_newton from z0, then (if it failed, or found a loaded root on the unstable branch) the
-    load ramp; on a cold start under a large load the ramp only (direct Newton from zero can
-    converge to an unstable, looped equilibrium: the Python solve's ``follow_load``). Returns
-    ``output_names`` + [load_continuation, status]. Both are short-circuiting conditionals: a
-    converged first solve pays nothing for the ramp, a cold heavy one nothing for the first solve."""
+    load ramp, whose unloaded solve starts from the cold guess (zeros: a guess for the loaded
+    problem is a poor one for the unloaded robot); on a cold start (``cold`` nonzero) under a
+    large load the ramp only (direct Newton from zero can converge to an unstable, looped
+    equilibrium). Returns ``output_names`` + [load_continuation, status, solves]. Both are
+    short-circuiting conditionals: a converged first solve pays nothing for the ramp, a cold
+    heavy one nothing for the first solve."""
     if not settings.load_continuation_stages:
         first = _judged(model, settings, rootfinder(model, settings)(z0, q, w, p), q, w, p)
-        return [*first[:-1], ca.MX(0), first[-1]]
+        return [*first[:-1], ca.MX(0), first[-1], ca.MX(1)]
     inputs = solve_inputs(model.graph)
-    # Cold start under a large load: follow the load instead of trusting direct Newton (the
-    # same policy as the Python solve, with the same load number Function).
-    cold = ca.norm_inf(z0) == 0 if z0.numel() else ca.MX(1)
+    # Cold start under a large load: follow the load instead of trusting direct Newton.
     heavy = model.load_number_function(q, w, p) > settings.cold_start_load_number
-    skip_first = ca.logic_and(cold, heavy)
+    skip_first = ca.logic_and(cold != 0, heavy)
     direct = _judged(model, settings, rootfinder(model, settings)(inputs[0], *inputs[1:]), *inputs[1:])
     # what a skipped first solve "returns": not converged, so the ramp runs
     skipped = [ca.MX(ca.DM.nan(v.sparsity())) for v in direct[:-2]] + [ca.MX(0), ca.MX(int(SolveStatus.ITERATION_LIMIT))]
@@ -209,25 +244,34 @@ def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p)
     use_first = ca.logic_or(first[-1] == int(SolveStatus.CONVERGED),
                             ca.logic_and(ca.logic_not(loaded), first[-1] == int(SolveStatus.UNSTABLE)))
     names = (model.name + "_fallback", model.name + "_load_continuation", model.name + "_keep")
-    return _or_fallback(names, inputs, _load_ramp(model, settings, *inputs), ca.MX(1), first, use_first, (z0, q, w, p))
+    cold_guess = ca.DM.zeros(z0.sparsity())
+    ramp = _load_ramp(model, settings, cold_guess, *inputs[1:])
+    *rest, load_continuation, status, solves = _or_fallback(names, inputs, ramp, ca.MX(1), first, use_first,
+                                                            (z0, q, w, p))
+    return [*rest, load_continuation, status, solves + ca.logic_not(skip_first)]
 
 
 def _or_fallback(names, inputs, fallback: list, fallback_flag, first: list, use_first, args) -> list:
     """``first`` (judged outputs, status last) with load_continuation 0 if ``use_first``, else
-    ``fallback`` (a function of ``inputs``, computed only then) with ``fallback_flag``, the
-    switch called on ``args``; returns ``output_names`` + [load_continuation, status]."""
-    # the flag goes after the status in both branches, then moves before it
-    switch = short_circuit(names, inputs, [*fallback, fallback_flag], first, "first", keep_extra=(ca.MX(0),))
-    *rest, status, load_continuation = switch(use_first, *args, *first)
-    return [*rest, load_continuation, status]
+    ``fallback`` (a function of ``inputs``, computed only then; judged outputs, status, then its
+    rootfinder calls) with ``fallback_flag``, the switch called on ``args``; returns
+    ``output_names`` + [load_continuation, status, the fallback's rootfinder calls (0 if it did not
+    run)]."""
+    *fallback, solves = fallback
+    # the flag and the count go after the status in both branches, then the flag moves before it
+    switch = short_circuit(names, inputs, [*fallback, fallback_flag, solves], first, "first",
+                           keep_extra=(ca.MX(0), ca.MX(0)))
+    *rest, status, load_continuation, solves = switch(use_first, *args, *first)
+    return [*rest, load_continuation, status, solves]
 
 
-def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p, cold) -> list:
     """Chord Newton first (one Jacobian at the guess, then residual-only steps with it); if that
     misses the tolerance or the stable branch, ``_newton_then_ramp`` from z0 (short-circuit)."""
     residual_nd = model.graph_with_directions(settings.derivative_directions, residual_only=True)
     inputs = solve_inputs(model.graph)
-    newton = ca.Function(model.name + "_newton_path", list(inputs), _newton_then_ramp(model, settings, *inputs))
+    newton = ca.Function(model.name + "_newton_path", [*inputs, cold],
+                         _newton_then_ramp(model, settings, *inputs, cold))
     residual0 = residual_nd(z0, q, w, p)
     jacobian0 = ca.jacobian(residual_nd(z0, q, w, p), z0)
     z = z0 - ca.solve(jacobian0, residual0)
@@ -235,29 +279,25 @@ def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p
         z = z - ca.solve(jacobian0, residual_nd(z, q, w, p))
     chord = _judged(model, settings, z, q, w, p)
     names = (model.name + "_chord_switch", model.name + "_chord_fallback", model.name + "_chord_keep")
-    *fallback, load_continuation, status = newton(*inputs)
-    return _or_fallback(names, inputs, [*fallback, status], load_continuation, chord, chord[-2], (z0, q, w, p))
-
-
-#: The ``CodegenSettings`` fields the solve Functions depend on (the others choose roles,
-#: configure the warm step or the compiler).
-SOLVE_FIELDS = ("tolerance", "max_iter", "specialize", "load_continuation_stages", "cold_start_load_number",
-                "chord_iterations", "derivative_directions", "continuation_steps", "corrector_max_iter",
-                "min_continuation_step", "max_corrector_ratio", "coarse_continuation", "max_polish_distance")
+    *fallback, load_continuation, status, solves = newton(*inputs, cold)
+    return _or_fallback(names, [*inputs, cold], [*fallback, status, solves], load_continuation, chord, chord[-2],
+                        (z0, q, w, p, cold))
 
 
 def solve_settings(settings: CodegenSettings) -> CodegenSettings:
-    """``settings`` with every field but ``SOLVE_FIELDS`` at its default: the key under which
-    two libraries (or the solve and the warm steps' full-solve stage) share one solve Function."""
-    return CodegenSettings(**{name: getattr(settings, name) for name in SOLVE_FIELDS})
+    """``settings`` with every field but the policy's (``SolverSettings``) and ``specialize`` at
+    its default: the key under which two libraries (or the solve and the warm steps' full-solve
+    stage) share one solve Function."""
+    return CodegenSettings(**vars(settings.solver_settings()), specialize=settings.specialize)
 
 
 def _invalid_outputs(outputs: list, z0, names: list) -> list:
     """What an invalid input returns: the guess as z, NaN everywhere else, residual_norm inf,
-    converged 0, load_continuation / stage / chord_steps 0 or -1, status INVALID_INPUT (nothing
-    is solved)."""
+    converged 0, load_continuation / stage / chord_steps / solves 0 or -1, status INVALID_INPUT
+    (nothing is solved)."""
     fixed = {"z": z0, "residual_norm": ca.MX(ca.inf), "converged": ca.MX(0), "load_continuation": ca.MX(0),
-             "stage": ca.MX(-1), "chord_steps": ca.MX(-1), "status": ca.MX(int(SolveStatus.INVALID_INPUT))}
+             "stage": ca.MX(-1), "chord_steps": ca.MX(-1), "solves": ca.MX(0),
+             "status": ca.MX(int(SolveStatus.INVALID_INPUT))}
     return [fixed[name] if name in fixed else ca.MX(ca.DM.nan(v.sparsity())) for name, v in zip(names, outputs)]
 
 
@@ -276,23 +316,53 @@ def _validated(model: ShapeModel, settings: CodegenSettings, result: list, names
     return list(switch(bits != 0, z0, q, w, p, *more)), bits
 
 
+def _finite_or_start(model: ShapeModel, settings: CodegenSettings, result: list, names: list, z_start, q, w, p) -> list:
+    """``result`` (``names``: the solve's outputs) if its z, tip and residual are finite; else (the iterate diverged:
+    no line search in fast_newton) the outputs at the solve's start ``z_start`` (the guess, or
+    zeros), judged there (BRANCH_CHANGED if the load ramp ran), with the result's
+    load_continuation and solves: never a non-finite shape (short-circuit: computed only then)."""
+    at = {name: k for k, name in enumerate(names)}
+    finite = symbolic_all_finite(result[at["z"]], result[at["tip_position"]], result[at["residual_norm"]])
+    inputs = [ca.MX.sym("z_start", z_start.sparsity()), *list(solve_inputs(model.graph))[1:],
+              ca.MX.sym("load_continuation"), ca.MX.sym("solves")]
+    start = _judged(model, settings, inputs[0], *inputs[1:4], ramp_failed=inputs[4])
+    fallback = [*start[:-1], inputs[4], start[-1], inputs[5]]  # output_names, load_continuation, status, solves
+    label = function_prefix(model, settings) + "_diverged"
+    switch = short_circuit((label + "_switch", label + "_start", label + "_result"), inputs, fallback, result, "result")
+    return list(switch(finite, z_start, q, w, p, result[at["load_continuation"]], result[at["solves"]], *result))
+
+
 def solve_functions(model: ShapeModel, settings: CodegenSettings | None = None) -> dict[str, ca.Function]:
     """The fast_newton solve Functions of ``model`` (cached on the model per ``solve_settings``).
 
     Returns {"solve": ..., "solve_tip": ...}; with ``settings.specialize`` their inputs are
-    (q, w, z0), else (q, w, p, z0). Both end with ``status`` (``numerics.status.SolveStatus``) and
-    ``invalid_input_bits`` (``layout.validity.InvalidInput``).
+    (q, w, z0, cold_start), else (q, w, p, z0, cold_start). ``cold_start`` nonzero is the cold
+    start (z0 ignored: ``model.solve(guess=None)``); 0 makes z0 a guess, whatever its values (an
+    all-zero z0 included). Both return ``status`` (``numerics.status.SolveStatus``) and
+    ``invalid_input_bits`` (``layout.validity.InvalidInput``); ``solve`` also ``solves``, the
+    rootfinder calls it made (the direct solve, the unloaded solves, the ramp's stages, the polish).
     """
     settings = solve_settings(settings or CodegenSettings())
     cache = model.__dict__.setdefault("_codegen_solve_functions", {})
     if settings not in cache:
         z0, q, w, p_sym = solve_inputs(model.graph)
+        cold_start = ca.MX.sym("cold_start")
         p = design_input(model, settings, p_sym)
         path = _chord_then_newton if settings.chord_iterations else _newton_then_ramp
-        names = output_names(model.graph) + ["load_continuation", "status"]
-        result, bits = _validated(model, settings, path(model, settings, z0, q, w, p), names, z0, q, w, p, p_sym)
-        inputs, in_names = signature(settings, q, w, p_sym, z0=z0)
-        names, result = names + ["invalid_input_bits"], result + [bits]
+        names = output_names(model.graph) + ["load_continuation", "status", "solves"]
+        # a cold start ignores z0: it starts from the cold guess (zeros, ShapeModel.default_guess)
+        z_start = ca.if_else(cold_start != 0, ca.DM.zeros(z0.sparsity()), z0) if z0.numel() else z0
+        # the path on symbols (the chord differentiates with respect to its start), called at z_start
+        start_sym, cold_sym = ca.MX.sym("z_start", z0.sparsity()), ca.MX.sym("cold")
+        q_sym, w_sym, p_path = ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()), ca.MX.sym("p", p.sparsity())
+        path_function = ca.Function(function_prefix(model, settings) + "_policy", [start_sym, q_sym, w_sym, p_path, cold_sym],
+                                    path(model, settings, start_sym, q_sym, w_sym, p_path, cold_sym))
+        solved = _finite_or_start(model, settings, list(path_function(z_start, q, w, p, cold_start)), names,
+                                  z_start, q, w, p)
+        result, bits = _validated(model, settings, solved, names, z0, q, w, p, p_sym, cold_start)
+        inputs, in_names = signature(settings, q, w, p_sym, z0=z0, cold_start=cold_start)
+        *result, solves = result
+        names, result = names[:-1] + ["invalid_input_bits", "solves"], result + [bits, solves]
         prefix = function_prefix(model, settings)
         named = dict(zip(names, result))
         cache[settings] = {

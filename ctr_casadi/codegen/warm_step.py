@@ -39,16 +39,16 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
        forming dr/dq. ``jacobian`` returns J0 unchanged.
     1. the exact Jacobian at z0, then the same chord steps from z0 with it; ``jacobian``
        returns that fresh Jacobian.
-    2. the full generated solve (fast_newton from z0 and, if that fails, the load continuation:
-       the same as ``<name>_solve_tip``), then the exact Jacobian at its result.
-    3. if stage 2 did not converge and z0 is not all zeros: the cold solve, ``<name>_solve_tip``
-       from z = 0 (under a large load the ramp from the unloaded robot, ``codegen.solve``), then
-       the exact Jacobian at its result. A guess on a branch that ended (the robot snapped: a
-       walk that twists the tubes against each other) or a carried failed z (NaN, garbage) sends
-       the full solve from z0 astray; the cold solve finds the root a fresh start would. A
-       converged stage-3 step may lie on another branch than the previous call's root: a jump of
-       the tip, for the controller to treat as such. With z0 = 0 stage 2 was that cold solve
-       already and stage 3 does not run.
+    2. the full generated solve from the guess (fast_newton from z0 and, if that fails, the load
+       continuation: ``<name>_solve_tip`` with cold_start = 0), then the exact Jacobian at its
+       result.
+    3. if stage 2 did not converge: the cold solve, ``<name>_solve_tip`` with cold_start = 1
+       (under a large load the ramp from the unloaded robot, ``codegen.solve``), then the exact
+       Jacobian at its result. A guess on a branch that ended (the robot snapped: a walk that
+       twists the tubes against each other) or a carried failed z (NaN, garbage) sends the full
+       solve from z0 astray; the cold solve finds the root a fresh start would. A converged
+       stage-3 step may lie on another branch than the previous call's root: a jump of the tip,
+       for the controller to treat as such.
 
     With ``settings.warm_step_full_solve`` False there are no stages 2 and 3: a miss of stage 1
     returns its last chord iterate with status ITERATION_LIMIT (NON_FINITE if not finite), and
@@ -159,17 +159,16 @@ def _chord_chain(model: ShapeModel, settings: CodegenSettings, invert: ca.Functi
 
 
 def _full_solve_stage(model: ShapeModel, settings: CodegenSettings, jacobian_and_residual) -> ca.Function:
-    """Stages 2 and 3: the full solve from z0 (as ``<name>_solve_tip``); if it did not converge
-    and z0 is not all zeros, the cold solve from zeros (short-circuit); then the exact Jacobian at
-    the result of the stage that returned."""
+    """Stages 2 and 3: the full solve from the guess z0 (``<name>_solve_tip`` with cold_start 0);
+    if it did not converge, the cold solve (cold_start 1, short-circuit); then the exact Jacobian
+    at the result of the stage that returned."""
     newton_tip = solve_functions(model, replace(settings, specialize=False, chord_iterations=0))["solve_tip"]
     inputs = _stage_symbols(model)
     z, q, w, p, z0, H, J, dz, r = inputs
     # (z, tip_position, tip_rotation, residual_norm, converged, status) and the stage
-    from_guess = list(newton_tip(q, w, p, z0))[:6] + [ca.MX(2)]
-    cold = list(newton_tip(q, w, p, ca.DM.zeros(model.n_unknowns)))[:6] + [ca.MX(3)]
-    # a zero z0 made stage 2 the cold solve already (counted, not norm_inf: fmax skips a NaN)
-    keep = ca.logic_or(from_guess[4], ca.sum1(z0 != 0) == 0) if model.n_unknowns else ca.MX(1)
+    from_guess = list(newton_tip(q, w, p, z0, 0))[:6] + [ca.MX(2)]
+    cold = list(newton_tip(q, w, p, ca.DM.zeros(model.n_unknowns), 1))[:6] + [ca.MX(3)]
+    keep = from_guess[4] if model.n_unknowns else ca.MX(1)
     names = (model.name + "_warm_cold_switch", model.name + "_warm_cold", model.name + "_warm_solved")
     switch = short_circuit(names, inputs, cold, from_guess, "solved")
     z_n, tip_n, rotation_n, norm_n, ok_n, status_n, stage_n = switch(keep, *inputs, *from_guess)

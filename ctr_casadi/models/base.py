@@ -6,14 +6,11 @@ A model's graph is ONE CasADi Function
     graph(z, q, w, p) -> (residual, tip_position, tip_rotation, states)
 
 of the unknowns z, the actuation q = [alpha, beta], the load vector w and the tube design vector p
-(their named layouts: ``ctr_casadi.layout.vectors``). The Python solve, the generated C, the batch map, the
+(their named layouts: ``ctr_casadi.layout.vectors``). The solve (compiled or in the VM), the batch map, the
 Jacobians and the optimization studies all evaluate this same Function.
 """
 
 from __future__ import annotations
-
-import dataclasses
-import time
 
 import casadi as ca
 import numpy as np
@@ -24,9 +21,9 @@ from ..description.validation import integer
 from ..layout.validity import check_encoded
 from ..layout.vectors import DesignVector, LoadVector, StateMatrix
 from ..numerics.convergence import residual_norm
-from ..numerics.newton import SOLVER_BUILD_LOCK, NewtonSolver, SolverSettings
+from ..numerics.settings import SolverSettings
 from ..numerics.stability import det_sign, judge, stability_margin
-from . import backends, cold_resolve
+from . import backends
 from .certificate import certificate, judge_functions
 from .empty_segments import skipping_empty_segments
 from .physics import PHI_MAX
@@ -91,7 +88,6 @@ class ShapeModel:
         self.design_layout = DesignVector(self.n_tubes)
         self.settings = settings or SolverSettings()
         self.graph: ca.Function = self._build_graph()
-        self._solver: NewtonSolver | None = None
 
     # --- graph construction helpers -------------------------------------------------------
     @property
@@ -233,24 +229,10 @@ class ShapeModel:
     @property
     def continuation_model(self) -> "ShapeModel | None":
         """The coarse twin on which load continuation runs before the root is polished on this
-        model (``SolverSettings.coarse_continuation``): the same physics, robot, point-force slots
+        model (``SolverSettings.coarse_continuation``, ``codegen.solve``): the same physics, robot, point-force slots
         and z, q, w, p layouts on a coarser grid. None (here): the load is followed on the model
         itself."""
         return None
-
-    @property
-    def solver(self) -> NewtonSolver:
-        with SOLVER_BUILD_LOCK:  # threads sharing a model share one solver (and its rootfinder lock)
-            if self._solver is None:
-                settings = self.settings
-                twin = self.continuation_model if settings.continuation and settings.coarse_continuation else None
-                # the twin's solver under this model's settings as they are now (not the twin's own)
-                twin_solver = None if twin is None else NewtonSolver(
-                    twin.residual_function, dataclasses.replace(settings, coarse_continuation=False),
-                    twin.shooting_jacobian_function)
-                self._solver = NewtonSolver(self.residual_function, settings, self.shooting_jacobian_function,
-                                            continuation_solver=twin_solver)
-        return self._solver
 
     def encode(self, actuation: Actuation, loads: Loads | None = None, robot: Robot | None = None):
         """Validate and encode (actuation, loads, design) as numeric (q, w, p)."""
@@ -277,7 +259,7 @@ class ShapeModel:
     def load_number_function(self) -> ca.Function:
         """load_number(q, w, p): how hard the loads bend the robot — sum of |F| l_1^2, |M| l_1 and
         the distributed load (plus self-weight) times l_1^3, over the innermost tube's EI_1.
-        One definition for the Python solve and the generated C (cold-start policy)."""
+        One definition for the solve policy (its cold-start rule), compiled or in the VM."""
         if not hasattr(self, "_load_number_function"):
             q, w, p = self._sx_inputs()
             tubes = self.design_layout.split(p)
@@ -322,31 +304,12 @@ class ShapeModel:
         return q
 
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
-        """Solve one actuation and load (``robot`` overrides the design): compiled if a backend serves it
-        (``models.backends``), else in the VM; an UNSTABLE root a guess bought: ``models.cold_resolve``."""
-        compiled = backends.compiled_solve(self, actuation, loads, guess, robot)
-        return compiled or cold_resolve.solve_guarded(self._solve_in_vm, actuation, loads, guess, robot)
-
-    def _solve_in_vm(self, actuation, loads, guess, robot) -> Solution:
-        """The VM solve from ``guess`` (None: the cold path), its root judged (``judge``)."""
-        q, w, p = self.encode(actuation, loads, robot)
-        cold = self.default_guess(q, w, p)
-        z0 = cold if guess is None else self._check_guess(guess)
-        follow_load = (self.settings.continuation and guess is None
-                       and float(self.load_number_function(q, w, p)) > self.settings.cold_start_load_number)
-        start = time.perf_counter()
-        result = self.solver.solve(
-            q, w, p, z0, easy_q=self.untwisted_actuation(q), follow_load=follow_load,
-            unloaded_w=self.unloaded_load_vector(loads), cold_guess=cold, reference_sign=self.reference_det_sign,
-        )
-        judged = self.judge(result.unknowns, q, w, p, result.converged or result.residual_norm <= self.settings.tolerance,
-                            result.continuation_failed)
-        elapsed = time.perf_counter() - start
-        return self.solution_from_unknowns(
-            result.unknowns, q, w, p, converged=judged["status"].converged, residual_norm=result.residual_norm,
-            iterations=result.iterations, strategy=result.strategy, solve_time_s=elapsed,
-            actuation=actuation, loads=loads, **judged,
-        )
+        """Solve one actuation and load (``robot`` overrides the design) by the registered backend
+        (``models.backends``: the generated solve, compiled or in the VM, one policy for both)."""
+        solution = backends.compiled_solve(self, actuation, loads, guess, robot)
+        if solution is None:
+            raise RuntimeError(f"no backend serves the {self.name} model: import ctr_casadi (it registers one)")
+        return solution
 
     def judge(self, z, q, w, p, residual_ok: bool, continuation_failed: bool = False) -> dict:  # numerics.stability
         jacobian, certified = judge_functions(self)  # models.certificate: one forward sweep for both

@@ -3,15 +3,13 @@ each warm step of ``follow_path``) whose root comes out UNSTABLE (the stability 
 refutes it, or its det(d residual / d z) has the other sign than the reference) is solved again
 on the cold path (``guess=None``), and the cold answer is returned whatever it is: CONVERGED and
 certified, or the cold path's own honest status. Its ``strategy`` says so:
-``COLD_RESOLVE + "+" + <the cold solve's strategy>``, e.g. "cold-resolve+load-continuation" (VM)
-or "cold-resolve+fast-newton+load-continuation" (compiled).
+``COLD_RESOLVE + "+" + <the cold solve's strategy>``, e.g. "cold-resolve+fast-newton+load-continuation".
 
-Only a root the guess itself bought is re-solved (``bought_by_guess``): in the VM, the direct
-Newton root from the guess (strategy "newton"). A guessed VM solve whose direct Newton failed, or
-found a loaded root with the wrong det sign, already went on by the continuation from the cold
-guess (``numerics.newton``: "a warm guess that fails falls back to the same continuation from the
-cold guess"); that answer is not solved a second time. The compiled backend applies the same rule
-to its warm step and guessed full solve (``codegen.backend``).
+Only a root the guess itself bought is re-solved: the direct solve from the guess (strategy
+"fast-newton") or a warm step's chord or full-solve stage. A guessed solve whose direct Newton
+failed went on by the load ramp from the unloaded robot solved from zeros, which is the cold
+path already; that answer is not solved a second time (``codegen.backend`` applies the rule,
+on both backends).
 
 What it does not catch: a guess can still land on a stable (certified) equilibrium that is not the
 one the load path reaches; such a root is returned as CONVERGED (docs/solving.md).
@@ -19,19 +17,10 @@ one the load path reaches; such a root is returned as CONVERGED (docs/solving.md
 
 from __future__ import annotations
 
-from typing import Callable
-
-from ..numerics.status import SolveStatus
 from .solution import Solution
 
 #: The first word of ``Solution.strategy`` of a guessed solve answered by the cold path.
 COLD_RESOLVE = "cold-resolve"
-
-
-def bought_by_guess(solution: Solution) -> bool:
-    """Whether a VM solve from a guess returned an UNSTABLE root of direct Newton from that guess
-    (strategy "newton"), i.e. a root the cold path was never asked for."""
-    return solution.status is SolveStatus.UNSTABLE and solution.strategy == "newton"
 
 
 def cold_resolved(guessed: Solution, cold: Solution) -> Solution:
@@ -43,13 +32,3 @@ def cold_resolved(guessed: Solution, cold: Solution) -> Solution:
     if cold.iterations >= 0 and guessed.iterations >= 0:
         cold.iterations = int(cold.iterations) + int(guessed.iterations)
     return cold
-
-
-def solve_guarded(solve: Callable[..., Solution], actuation, loads, guess, robot) -> Solution:
-    """``solve(actuation, loads, guess, robot)`` (a VM solve), answered by
-    ``solve(actuation, loads, None, robot)`` when the guess bought an UNSTABLE root
-    (``bought_by_guess``; module docstring)."""
-    solution = solve(actuation, loads, guess, robot)
-    if guess is None or not bought_by_guess(solution):
-        return solution
-    return cold_resolved(solution, solve(actuation, loads, None, robot))

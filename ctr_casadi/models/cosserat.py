@@ -1,6 +1,6 @@
 """The geometrically exact Cosserat-rod model of externally loaded CTRs (Rucker, Jones & Webster,
 IEEE T-RO 2010), in the Bishop frame of docs/conventions.md. This file holds the physics only;
-the solve is ``ctr_casadi.numerics.newton``.
+the solve is ``ctr_casadi.codegen.solve``.
 
 State along s (one column of the graph's state matrix):
     y = [s, p (3), R_B (9, column-major), m (3), theta (n), tau (n)]

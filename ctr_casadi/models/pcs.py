@@ -1,6 +1,6 @@
 """The piecewise-constant-strain (piecewise helix) CTR model of Pourafzal, Talebi & Rabenorosoa
 (the seed paper, §2), in the Bishop frame of docs/conventions.md. Physics only; solves are
-``numerics.newton`` (Newton, the default) and ``numerics.lyapunov`` (the paper's internal loop,
+``codegen.solve`` (fast_newton with the load ramp, the default) and ``numerics.lyapunov`` (the paper's internal loop,
 Theorem 2).
 
 The exposed robot is cut at its transition points (``layout.segments``: tube tips, starts of

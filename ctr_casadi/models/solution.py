@@ -45,14 +45,18 @@ class Solution:
     residual_norm: float
     """Max-abs residual of the final unknowns [1/m]."""
     iterations: int
-    """Newton iterations, summed over continuation steps."""
+    """What the solve counted: the generated solve's rootfinder calls (the direct solve, the
+    unloaded solves, the load ramp's stages, the polish: each at most ``SolverSettings.max_iter``
+    or ``corrector_max_iter`` Newton iterations), a warm step's chord steps, the Lyapunov loop's
+    iterations; 0 for a closed form."""
     unknowns: np.ndarray
     """The solver's unknown vector; pass it as ``guess`` to the next solve."""
-    strategy: str = "newton"
-    """How the solve got there: "newton", "load-continuation", "rotation-continuation",
-    "rotation+load-continuation", "closed-form" (no unknowns), "lyapunov", or "failed"; compiled:
-    "fast-newton", "fast-newton+load-continuation", "warm-step-0" .. "warm-step-3"; a guessed solve
-    whose root was UNSTABLE and was solved again from the cold path: "cold-resolve+<cold strategy>"."""
+    strategy: str = "fast-newton"
+    """How the solve got there: "fast-newton" (the direct solve), "fast-newton+load-continuation"
+    (the load ramp from the unloaded robot), "warm-step-0" .. "warm-step-3" (a compiled warm
+    step's stage), "closed-form" (no unknowns), "lyapunov", or "failed" (not converged: ``status``
+    says why); a guessed solve whose root was UNSTABLE and was solved again from the cold path:
+    "cold-resolve+<cold strategy>"."""
     solve_time_s: float = 0.0
     """Wall time of the solve [s]."""
     actuation: object = None
@@ -82,6 +86,10 @@ class Solution:
     determinant of its free-end checks, <= 0 if it failed; nan if not computed."""
     certificate_failure: str = ""
     """Where and why the certificate failed (arc length in mm), empty if it passed or was not run."""
+    load_continuation: bool | None = None
+    """Whether the generated solve's answer came from its load ramp (the unloaded robot solved from
+    zeros, then the load followed: the cold path, whatever the guess); None where not reported
+    (warm steps, closed forms, the Lyapunov loop)."""
 
     def __post_init__(self):
         # converged=False vetoes a CONVERGED status (e.g. dataclasses.replace(s, converged=False));

@@ -19,7 +19,7 @@ that reaches ``max_iter`` or produces a non-finite value returns ``converged=Fal
 ``Solution.residual_norm`` is the max-abs of the full residual [tau_L - tau_w, P - xi(P)].
 
 Use it to put the paper's loop beside Newton (iterations, time, result); the default solver of
-every model stays Newton with the exact Jacobian (newton.py).
+every model stays Newton with the exact Jacobian (``codegen.solve``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..description.validation import count, number, optional, positive, setting, validate_fields
-from .newton import SolveResult
+
+
+@dataclass
+class SolveResult:
+    """Unknowns the loop found and how."""
+
+    unknowns: np.ndarray
+    converged: bool
+    residual_norm: float
+    iterations: int
+    strategy: str
 
 
 @dataclass(frozen=True)

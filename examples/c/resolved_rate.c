@@ -33,10 +33,11 @@
 #define MAX_TARGET 1.0    /* farthest target accepted [m]: the Table 2 robot is 0.265 m long */
 
 #if CTR_ROBOT_SPECIALIZED
-#define SOLVE(ws, q, w, zg, z, p, R, r, c, st) ctr_robot_solve_step(ws, q, w, zg, z, p, R, r, c, st, NULL)
+#define SOLVE(ws, q, w, zg, cold, z, p, R, r, c, st) ctr_robot_solve_step(ws, q, w, zg, cold, z, p, R, r, c, st, NULL)
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, z, J, C)
 #else
-#define SOLVE(ws, q, w, zg, z, p, R, r, c, st) ctr_robot_solve_step(ws, q, w, ctr_robot_design, zg, z, p, R, r, c, st, NULL)
+#define SOLVE(ws, q, w, zg, cold, z, p, R, r, c, st) \
+  ctr_robot_solve_step(ws, q, w, ctr_robot_design, zg, cold, z, p, R, r, c, st, NULL)
 #define JACOBIANS(ws, q, w, z, J, C) ctr_robot_tip_jacobians(ws, q, w, ctr_robot_design, z, J, C)
 #endif
 
@@ -133,11 +134,12 @@ int main(int argc, char **argv) {
 
   double z[NZ] = {0}, z_try[NZ], tip[3], tip_try[3], rot[9], res_norm, converged, solve_status;
   double J[6 * NQ], C[36];
-  /* Initial shape: the library's own cold solve. With the all-zero guess under a large load the
-     generated solve skips direct Newton and ramps the loads in from the unloaded robot (the same
-     cold-start policy as the Python solve, ShapeModel.load_number_function); its status is checked. */
+  /* Initial shape: the library's own cold solve (cold_start = 1: z is ignored). Under a large load
+     the generated solve skips direct Newton and ramps the loads in from the unloaded robot (the
+     cold-start policy of model.solve(guess=None), ShapeModel.load_number_function); its status is
+     checked. */
   /* z_try, not z, as the output: a generated function's outputs must not alias its inputs. */
-  SOLVE(&solve_ws, q, w, z, z_try, tip, rot, &res_norm, &converged, &solve_status);
+  SOLVE(&solve_ws, q, w, z, 1.0, z_try, tip, rot, &res_norm, &converged, &solve_status);
   if (solve_status != CTR_ROBOT_STATUS_CONVERGED) {
     fprintf(stderr, "initial (cold) solve failed: status %d (residual %g)\n", (int)solve_status, res_norm);
     return 2;
@@ -195,7 +197,7 @@ int main(int argc, char **argv) {
       double q_try[NQ];
       for (int k = 0; k < NQ; ++k) q_try[k] = q[k] + scale * dq[k];
       if (check_actuation(q_try, 1)) { printf("  step halved (actuation rule)\n"); continue; }
-      SOLVE(&solve_ws, q_try, w, z, z_try, tip_try, rot, &res_norm, &converged, &solve_status);
+      SOLVE(&solve_ws, q_try, w, z, 0.0, z_try, tip_try, rot, &res_norm, &converged, &solve_status);
       if (solve_status != CTR_ROBOT_STATUS_CONVERGED) {
         printf("  step halved (solve status %d, residual %.2e)\n", (int)solve_status, res_norm);
         continue;

@@ -30,7 +30,7 @@ def check_against(result, model, actuations, guesses):
     assert (result.residual_norm <= 1e-9).all()
     for k, (actuation, guess) in enumerate(zip(actuations, guesses)):
         solution = model.solve(actuation, cc.presets.table3_loads(), guess=guess)
-        assert solution.strategy == "newton"
+        assert solution.strategy == "fast-newton"
         np.testing.assert_allclose(result.tip_position[k], solution.tip_position, rtol=0, atol=1e-12)
         np.testing.assert_allclose(result.tip_rotation[k], solution.tip_rotation, rtol=0, atol=1e-12)
         np.testing.assert_allclose(result.unknowns[k], solution.unknowns, rtol=0, atol=1e-11)
@@ -57,7 +57,7 @@ def test_generated_batch_equals_single_solves(model, path, build_dir, table3_loa
 def test_batch_reports_each_failure(model, path, table3_loads):
     actuations, solutions = path
     # Cold plain Newton under load fails (Python needs continuation); unloaded it converges.
-    plain = cc.codegen.CodegenSettings(load_continuation_stages=0)
+    plain = cc.codegen.CodegenSettings(continuation=False)
     result = cc.solve_batch(model, actuations[:2] + [actuations[0]], [table3_loads] * 2 + [None],
                             settings=plain)
     assert not result.converged[0] and not result.converged[1]
@@ -86,7 +86,7 @@ def test_mapped_solve_is_cached_per_settings(table2, table3_loads):
     (every solve Function of a model has the same name)."""
     model = cc.CosseratModel(table2, steps_per_segment=STEPS)
     actuations = [cc.Actuation(alpha=(0.0, 0.4, 0.8), beta=(0.12, 0.07, 0.06))] * 2
-    strict = cc.codegen.CodegenSettings(max_iter=1, load_continuation_stages=0)
+    strict = cc.codegen.CodegenSettings(max_iter=1, continuation=False)
     fresh = cc.solve_batch(model, actuations, table3_loads, settings=strict)
     assert not fresh.converged.any()
     assert cc.solve_batch(model, actuations, table3_loads).converged.all()

@@ -42,12 +42,14 @@ def test_table6_path_converges_at_every_step(warm_result, path3):
     assert np.all(warm_result.stability_margins > 0)
 
 
-def test_warm_starts_need_fewer_iterations_than_cold_starts(table5_cosserat, path3, warm_result):
+def test_warm_and_cold_paths_reach_the_same_equilibria(table5_cosserat, path3, warm_result):
     cold = cc.follow_path(table5_cosserat, path3, settings=cc.PathSettings(warm_start=False))
     assert cold.converged
     assert not any(step.warm_started for step in cold.steps)
     assert all(step.warm_started for step in warm_result.steps[1:])
-    assert warm_result.iterations.sum() < cold.iterations.sum()
+    # the warm solves answered by direct Newton from the previous root (one rootfinder call each)
+    assert all(step.solution.strategy == "fast-newton" for step in warm_result.steps[1:])
+    assert (warm_result.iterations[1:] == 1).all()
     # same equilibria either way: the warm start changes the path to the root, not the root
     np.testing.assert_allclose(warm_result.tip_positions, cold.tip_positions, rtol=0, atol=SAME_ROOT)
 
@@ -170,10 +172,10 @@ def test_a_step_whose_warm_solve_is_refuted_is_solved_again_cold():
     loads = [cc.Loads(tip_forces={0: (force, 0.0, 0.0)}) for force in (0.5, 0.49)]
     result = cc.follow_path(rod, [cc.Actuation((0.0,), (0.0,))] * 2, loads, guess=np.zeros(rod.n_unknowns))
     first, second = result.steps
-    assert first.warm_started and first.solution.strategy == "cold-resolve+load-continuation"
+    assert first.warm_started and first.solution.strategy == "cold-resolve+fast-newton+load-continuation"
     assert result.converged and all(step.solution.stable for step in result.steps)
     np.testing.assert_allclose(first.solution.tip_position[[0, 2]] * 1e3, (87.84, 29.30), atol=0.01)
-    assert second.warm_started and second.solution.strategy == "newton" and not second.snap
+    assert second.warm_started and second.solution.strategy == "fast-newton" and not second.snap
     assert first.jacobian_det_sign == second.jacobian_det_sign == rod.reference_det_sign
 
 

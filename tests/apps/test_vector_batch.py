@@ -112,9 +112,10 @@ def test_rows_under_large_loads_are_solved_cold(model, chained):
     assert min(model.load_number(cc.Actuation.from_q(q), loads) for q in Q) > ChainSettings().max_load_number
     result = solve_batch(chained, Q, loads)
     assert result.method == "chain" and (result.stage == -1).all() and result.timings["not_chained"] == 32
-    one_by_one = solve_batch(chained, Q, loads, guesses=np.zeros(model.n_unknowns))
-    np.testing.assert_array_equal(result.tip_position, one_by_one.tip_position)
-    np.testing.assert_array_equal(result.converged, one_by_one.converged)
+    w = model.load_layout.encode(loads)
+    one_by_one = [chained.solve_tip(q, w) for q in Q]  # cold starts (no guess), row by row
+    np.testing.assert_array_equal(result.tip_position, np.array([row.tip_position for row in one_by_one]))
+    np.testing.assert_array_equal(result.converged, np.array([row.converged for row in one_by_one]))
     assert result.converged.all()
     # The risk that max_load_number guards against: chained anyway, every row converges from its
     # neighbour's root, and some land on another equilibrium than their cold solve (measured:

@@ -115,8 +115,9 @@ def test_the_calibrated_robot_file_predicts_what_the_result_predicts(tmp_path):
 
 def test_a_lab_robot_file_is_calibrated_back_from_its_measurements():
     """Not the paper's robot: examples/robots/lab_2tube.toml, whose inner tube is in truth 5 % more
-    curved and whose encoder of tube 0 reads 0.04 rad off; 24 tips by model.solve at the truth
-    (an independent path) with 0.1 mm noise: both fitted back within 3 of their deviations."""
+    curved and whose encoder of tube 0 reads 0.04 rad off; the converged tips of 24 model.solve
+    calls at the truth (an independent path) with 0.1 mm noise: both fitted back within 3 of their
+    deviations."""
     from pathlib import Path
 
     import ctr_casadi as cc
@@ -129,7 +130,12 @@ def test_a_lab_robot_file_is_calibrated_back_from_its_measurements():
     Q = np.column_stack([rng.uniform(-np.pi, np.pi, (24, 2)), rng.uniform(0.10, 0.14, 24), rng.uniform(0.03, 0.06, 24)])
     offset = np.array([0.04, 0.0, 0.0, 0.0])
     model = synthetic.SETTINGS.build_model(truth)
-    tips = np.array([model.solve(cc.Actuation.from_q(q + offset)).tip_position for q in Q])
+    solutions = [model.solve(cc.Actuation.from_q(q + offset)) for q in Q]
+    # only shapes the model certifies are measurements: 22 of the 24 here (a cold solve from zeros
+    # lands on a refuted root, UNSTABLE; another's rotation ramp meets a snap, BRANCH_CHANGED)
+    kept = np.array([s.converged for s in solutions])
+    assert kept.sum() >= 20
+    Q, tips = Q[kept], np.array([s.tip_position for s, k in zip(solutions, kept) if k])
     data = MeasuredTips(Q, tips + 1e-4 * rng.standard_normal(tips.shape))
     result = calibrate(nominal, data, free=("precurvature", "alpha_offset"), settings=synthetic.SETTINGS)
     for name, value in (("precurvature_0", truth.tubes[0].precurvature), ("alpha_offset_0", 0.04)):

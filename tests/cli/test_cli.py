@@ -70,14 +70,13 @@ def test_bad_input_is_one_line(capsys, argv, message):
 
 def test_non_converged_exit_status(capsys, monkeypatch):
     import ctr_casadi.cli.commands as commands
-    from ctr_casadi.numerics.newton import SolverSettings
+    from ctr_casadi.numerics.settings import SolverSettings
 
     real = commands.make_model
 
     def impatient(args, robot):
         model = real(args, robot)
         model.settings = SolverSettings(max_iter=1, continuation=False)
-        model._solver = None
         return model
 
     monkeypatch.setattr(commands, "make_model", impatient)

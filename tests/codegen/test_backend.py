@@ -1,7 +1,6 @@
 """The compiled backend of model.solve: how it is chosen (CTR_CASADI_BACKEND, settings), that the
-compiled path gives what the same generated Functions give in CasADi's VM (1e-12) and what the VM
-Newton gives (to the solver tolerance), the carried Jacobian on a path, stability and tip
-Jacobians, the input checks, the one no-compiler warning, the rescue in the VM, and threads.
+compiled path gives what the same generated Functions give in CasADi's VM (1e-12), the carried Jacobian on a path, stability and tip
+Jacobians, the input checks, the one no-compiler warning, a failure reported as it is, and threads.
 
 The rest of the suite runs the VM (tests/conftest.py); here one small model (Cosserat, 4 RK4 steps
 per segment) is compiled once, in the session's build folder (the same library as
@@ -37,14 +36,6 @@ def model():
     return cc.CosseratModel(cc.presets.table2(), steps_per_segment=4)
 
 
-@pytest.fixture
-def compiled(build_dir):
-    """The compiled backend for one test (the suite's default, the VM, restored after)."""
-    previous = backend.configure(backend="c", build_dir=str(build_dir))
-    yield
-    backend.configure(previous)
-
-
 def vm_solution(model, actuation, loads, guess=None):
     with backend.using("vm"):
         return model.solve(actuation, loads, guess=guess)
@@ -53,9 +44,9 @@ def vm_solution(model, actuation, loads, guess=None):
 def vm_strategy_of_a_cold_table3_solve(model) -> str:
     """The strategy a cold VM solve of ``path(1)[0]`` under the Table 3 loads must report: their
     load number (~50) is above ``cold_start_load_number``, so the VM follows the load from the
-    unloaded robot (numerics.newton), never tries direct Newton first."""
+    unloaded robot (codegen.solve), never tries direct Newton first."""
     assert model.load_number(path(1)[0], LOADS) > model.settings.cold_start_load_number
-    return "load-continuation"
+    return "fast-newton+load-continuation"
 
 
 def test_the_suite_runs_the_vm_and_the_env_chooses(monkeypatch, model):
@@ -89,7 +80,7 @@ def test_compiled_solves_equal_the_generated_functions_in_the_vm(model, compiled
     solution = model.solve(actuations[0], LOADS)
     assert isinstance(solution, LazySolution) and solution.strategy.startswith("fast-newton")
     q, w, p = model.encode(actuations[0], LOADS)
-    named = dict(zip(solve.name_out(), (np.asarray(v) for v in solve.call([q, w, p, np.zeros(model.n_unknowns)]))))
+    named = dict(zip(solve.name_out(), (np.asarray(v) for v in solve.call([q, w, p, np.zeros(model.n_unknowns), 1]))))
     np.testing.assert_allclose(solution.unknowns, named["z"].ravel(), rtol=0, atol=1e-12)
     z, J, stages = solution.unknowns, np.zeros((model.n_unknowns,) * 2), []
     for actuation in actuations[1:]:
@@ -210,16 +201,17 @@ def test_no_compiler_means_the_vm_with_one_warning(model, monkeypatch, build_dir
         backend.configure(previous)
 
 
-def test_a_failed_compiled_solve_is_rescued_in_the_vm(model, compiled, monkeypatch):
-    served = cc.codegen.COMPILED_BACKEND.library(model)
-    failed = served.generated.solve(path(1)[0], LOADS)
-    failed.converged = False
-    monkeypatch.setattr(type(served), "solve", lambda self, *args: failed)
-    rescued = model.solve(path(1)[0], LOADS)
-    assert rescued.strategy == vm_strategy_of_a_cold_table3_solve(model) and rescued.converged  # the VM's solve
-    np.testing.assert_allclose(rescued.tip_position, vm_solution(model, path(1)[0], LOADS).tip_position, rtol=0, atol=0)
-    backend.configure(backend.backend_settings(), rescue_in_vm=False)
-    assert model.solve(path(1)[0], LOADS) is failed
+def test_a_failed_compiled_solve_is_reported_as_it_is(model, compiled):
+    """No silent rescue: a compiled solve that does not converge comes back as the library gave
+    it (the VM would evaluate the same Function to the same answer)."""
+    impatient = cc.CosseratModel(cc.presets.table2(), steps_per_segment=4,
+                                 settings=cc.SolverSettings(max_iter=1, continuation=False))
+    failed = impatient.solve(path(1)[0], LOADS)
+    assert not failed.converged and failed.status is SolveStatus.ITERATION_LIMIT
+    assert isinstance(failed, LazySolution)  # the library's answer, not a VM solve
+    vm = vm_solution(impatient, path(1)[0], LOADS)
+    assert vm.status is failed.status and vm.strategy == failed.strategy == "failed"
+    np.testing.assert_allclose(vm.unknowns, failed.unknowns, rtol=0, atol=1e-12)
 
 
 def test_pcc_and_the_lyapunov_loop_stay_in_the_vm(compiled, table2):

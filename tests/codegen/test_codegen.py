@@ -11,11 +11,11 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings, build_hash, solve_functions
-from ctr_casadi.numerics.continuation import ContinuationRules, follow
 from ctr_casadi.numerics.convergence import is_converged, residual_norm
 from ctr_casadi.numerics.status import status_from_values
 
 from ..conftest import COLD_HEAVY_ACTUATIONS
+from ..references import reference_load_continuation
 
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 4  # small model: the generated C does not grow with the steps (mapaccum), solves are fast
@@ -63,11 +63,11 @@ ACTUATIONS = [
 def test_generated_solve_equals_python_solve(model, generated, actuation):
     # Cold, unloaded: plain Newton from the zero guess in both (Python needs no continuation).
     python = model.solve(actuation)
-    assert python.strategy == "newton"
+    assert python.strategy == "fast-newton"
     cold = generated.solve(actuation)
     assert cold.residual_norm <= generated.settings.tolerance
     assert_same_solution(cold, python)
-    assert cold.model == python.model and cold.iterations == -1  # fast_newton does not count
+    assert cold.model == python.model and cold.iterations == python.iterations == 1  # rootfinder calls
     # Loaded, warm-started near the Python solution (how a controller calls it).
     loads = cc.presets.table3_loads()
     python = model.solve(actuation, loads)
@@ -77,18 +77,18 @@ def test_generated_solve_equals_python_solve(model, generated, actuation):
 
 def test_converged_flag_reports_failure(model):
     # One Newton iteration from the zero guess cannot reach the tolerance: the flag must say so.
-    solve = solve_functions(model, CodegenSettings(max_iter=1))["solve_tip"]
+    solve = solve_functions(model, CodegenSettings(max_iter=1, continuation=False))["solve_tip"]
     q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
-    z, _, _, norm, converged, *_ = solve(q, w, p, np.zeros(model.n_unknowns))
+    z, _, _, norm, converged, *_ = solve(q, w, p, np.zeros(model.n_unknowns), 1)
     assert float(converged) == 0.0
     assert float(norm) > 1e-9
     # Plain Newton from zero does not reach the loaded shape in 30 iterations either (Python
     # needs load continuation there) ...
-    plain = solve_functions(model, CodegenSettings(load_continuation_stages=0))["solve_tip"]
-    assert float(plain(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
+    plain = solve_functions(model, CodegenSettings(continuation=False))["solve_tip"]
+    assert float(plain(q, w, p, np.zeros(model.n_unknowns), 1)[4]) == 0.0
     # ... the fallback's load continuation does, and the reported norm is the graph's residual.
     solve = solve_functions(model, CodegenSettings())["solve_tip"]
-    z, _, _, norm, converged, *_ = solve(q, w, p, np.zeros(model.n_unknowns))
+    z, _, _, norm, converged, *_ = solve(q, w, p, np.zeros(model.n_unknowns), 1)
     assert float(converged) == 1.0
     residual = np.asarray(model.residual_function(z, q, w, p)).ravel()
     assert float(norm) == pytest.approx(np.max(np.abs(residual)), rel=0, abs=1e-15)
@@ -112,7 +112,7 @@ def test_nan_input_is_not_converged(model):
     q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
     w = w.copy()
     w[0] = np.nan  # bypasses validation on purpose: the flag must still be honest
-    assert float(solve(q, w, p, np.zeros(model.n_unknowns))[4]) == 0.0
+    assert float(solve(q, w, p, np.zeros(model.n_unknowns), 1)[4]) == 0.0
 
 
 def test_cache_reuses_build(model, build_dir, generated):
@@ -139,7 +139,7 @@ def test_cflags_environment_override(monkeypatch):
 
 def test_specialized_library_matches(model, build_dir):
     specialized = cc.codegen.generate(model, out_dir=build_dir, specialize=True)
-    assert specialized.function("solve_tip").n_in() == 3  # q, w, z0: p is embedded
+    assert specialized.function("solve_tip").n_in() == 4  # q, w, z0, cold_start: p is embedded
     assert_same_solution(specialized.solve(mild_actuation()), model.solve(mild_actuation()))
     loads = cc.presets.table3_loads()
     guess = model.solve(mild_actuation(), loads).unknowns + 1e-3
@@ -165,7 +165,7 @@ def test_bad_arguments(model, build_dir):
 @pytest.mark.parametrize("field, value", [
     ("tolerance", "x"), ("tolerance", 0.0), ("max_iter", None), ("max_iter", 2.5), ("specialize", "no"),
     ("cflags", "-O2 -fPIC"), ("cflags", ("-O2", 3)), ("compiler", ""), ("cold_start_load_number", float("nan")),
-    ("load_continuation_stages", -1), ("derivative_directions", 0), ("warm_broyden", 1),
+    ("max_continuation_solves", 0), ("derivative_directions", 0), ("warm_broyden", 1),
 ])
 def test_settings_name_the_bad_field(field, value):
     with pytest.raises(ValueError, match=field):
@@ -222,7 +222,7 @@ def test_chord_variant_agrees_to_the_tolerance(model):
     for chord in (1, 4):  # 1 step misses the tolerance and falls back to fast_newton
         solve = solve_functions(model, CodegenSettings(chord_iterations=chord))["solve_tip"]
         q, w, p = model.encode(nearby, loads)
-        z, tip, _, norm, converged, *_ = solve(q, w, p, python.unknowns)
+        z, tip, _, norm, converged, *_ = solve(q, w, p, python.unknowns, 0)
         assert float(converged) == 1.0 and float(norm) <= 1e-9
         np.testing.assert_allclose(np.asarray(tip).ravel(), reference.tip_position, rtol=0, atol=1e-9)
     with pytest.raises(ValueError, match="chord_iterations"):
@@ -296,12 +296,13 @@ def test_warm_step_falls_back_to_the_full_solve(model):
 
 def test_warm_step_reports_failure(model):
     # Every stage too weak for a cold loaded start: the flag must say so.
-    weak = CodegenSettings(warm_chord_iterations=1, max_iter=1, load_continuation_stages=0)
+    weak = CodegenSettings(warm_chord_iterations=1, max_iter=1, continuation=False)
     step = cc.codegen.warm_step_function(model, weak)
     q, w, p = model.encode(mild_actuation(), cc.presets.table3_loads())
     zeros = np.zeros(model.n_unknowns)
     named = dict(zip(step.name_out(), step.call([q, w, p, zeros, np.zeros((zeros.size, zeros.size))])))
-    assert scalar(named["converged"]) == 0.0 and int(scalar(named["stage"])) == 2
+    # stage 3 ran too: the zero guess is an ordinary guess, and its full solve (stage 2) failed
+    assert scalar(named["converged"]) == 0.0 and int(scalar(named["stage"])) == 3
     assert not scalar(named["residual_norm"]) <= 1e-9
     with pytest.raises(ValueError, match="warm_chord_iterations"):
         CodegenSettings(warm_chord_iterations=-1)
@@ -323,8 +324,8 @@ def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
     assert python.converged
     q, w, p = model.encode(actuation, loads)
     z0 = model.default_guess(q, w, p)
-    jump = solve_functions(model, CodegenSettings(load_continuation_stages=1))["solve"]
-    named = dict(zip(jump.name_out(), jump.call([q, w, p, z0])))
+    jump = solve_functions(model, CodegenSettings(max_continuation_solves=1))["solve"]
+    named = dict(zip(jump.name_out(), jump.call([q, w, p, z0, 1])))
     assert float(named["load_continuation"]) == 1.0
     tip_gap = np.linalg.norm(np.asarray(named["tip_position"]).ravel() - python.tip_position)
     # the jump this test is about happens: a root, elsewhere, with the other det sign ...
@@ -334,52 +335,51 @@ def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
     assert float(named["converged"]) == 0.0
     assert int(float(named["status"])) in (cc.SolveStatus.UNSTABLE, cc.SolveStatus.BRANCH_CHANGED)
     ramp = solve_functions(model, CodegenSettings())["solve"]
-    named = dict(zip(ramp.name_out(), ramp.call([q, w, p, z0])))
+    named = dict(zip(ramp.name_out(), ramp.call([q, w, p, z0, 1])))
     assert float(named["converged"]) == 1.0
     np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("stages", [1, 64])
-def test_fallback_is_the_python_continuation(model, stages):
-    # Where the fallback ran, the generated ramp is ``numerics.continuation.follow`` (the Python
-    # continuation's step control and acceptance rules) with the generated fast_newton Functions
-    # as corrector and ``load_continuation_stages`` as its solve budget: the same stages are
-    # accepted, so the same root and the same status (BRANCH_CHANGED where the ramp fell short).
-    settings = CodegenSettings(load_continuation_stages=stages)
+def test_fallback_is_the_reference_continuation(model, stages):
+    # Where the fallback ran, the generated ramp is an independent numpy loop of its rules
+    # (tests/references.py: step control and acceptance rules) with the generated fast_newton
+    # Functions as corrector and ``max_continuation_solves`` as its solve budget: the same stages
+    # are accepted, so the same root and the same status (BRANCH_CHANGED where the ramp fell short).
+    settings = CodegenSettings(max_continuation_solves=stages, coarse_continuation=False)
     solve = solve_functions(model, settings)["solve"]
     newton = cc.codegen.rootfinder(model, settings)
     corrector = cc.codegen.rootfinder(model, settings, max_iter=settings.corrector_max_iter)
-    rules = ContinuationRules(settings.continuation_steps, settings.corrector_max_iter, stages,
-                              settings.min_continuation_step, settings.max_corrector_ratio)
     loads = cc.presets.table3_loads()
     actuations = ACTUATIONS + [COLD_HEAVY_ACTUATIONS[1]]
     fallbacks = 0
 
     def correct(z, q, w):
         z = np.asarray(corrector(z, q, w, p)).ravel()
-        norm = residual_norm(model.residual_function(z, q, w, p), z)
-        return z, is_converged(norm, settings.tolerance), norm, 0
+        return z, is_converged(residual_norm(model.residual_function(z, q, w, p), z), settings.tolerance)
 
     for actuation in actuations:
         q, w, p = model.encode(actuation, loads)
-        named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p)])))
+        named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p), 1])))
         if float(named["load_continuation"]) != 1.0:
             continue
         fallbacks += 1
         w_free = model.unloaded_load_vector(loads)
         z_free = np.asarray(newton(model.default_guess(q, w, p), q, w_free, p)).ravel()
         assert is_converged(residual_norm(model.residual_function(z_free, q, w_free, p), z_free), settings.tolerance)
-        dq, dw = np.zeros_like(q), np.asarray(w) - np.asarray(w_free)
-        path = follow(correct, lambda z, q_, w_: model.solver.path_point(z, q_, w_, p, dq, dw), z_free, (q, w_free),
-                      (q, w), rules)
-        z = np.asarray(newton(path.unknowns, q, w, p)).ravel()
-        np.testing.assert_allclose(np.asarray(named["z"]).ravel(), z, rtol=0, atol=1e-10)
+        z_end, completed = reference_load_continuation(model, correct, z_free, q, w_free, w, p, settings)
+        z = np.asarray(newton(z_end, q, w, p)).ravel()
         norm = residual_norm(model.residual_function(z, q, w, p), z)
+        if not np.isfinite(norm):  # the final solve diverged: the solve returns its start, zeros
+            z = model.default_guess(q, w, p)
+            norm = residual_norm(model.residual_function(z, q, w, p), z)
+        np.testing.assert_allclose(np.asarray(named["z"]).ravel(), z, rtol=0, atol=1e-10)
         expected = status_from_values(residual_ok=is_converged(norm, settings.tolerance), finite=bool(np.isfinite(norm)),
                                       sign_ok=det_sign(model, z, q, w, p) == model.reference_det_sign,
-                                      ramp_failed=not path.completed)
+                                      ramp_failed=not completed)
         assert int(named["status"]) == int(expected)
         assert float(named["converged"]) == float(expected is cc.SolveStatus.CONVERGED)
+        assert int(named["solves"]) >= 2  # the unloaded solve, the ramp's stages, the final solve
     assert fallbacks >= 2
 
 
@@ -405,7 +405,7 @@ def test_generated_coarse_twin_ramp_lands_where_the_models_own_ramp_does(table2,
     for label, settings in (("twin", CodegenSettings()), ("own", CodegenSettings(coarse_continuation=False)),
                             ("refused", CodegenSettings(max_polish_distance=1e-12))):
         solve = solve_functions(model, settings)["solve"]
-        results[label] = dict(zip(solve.name_out(), solve.call([q, w, p, z0])))
+        results[label] = dict(zip(solve.name_out(), solve.call([q, w, p, z0, 1])))
     own = np.asarray(results["own"]["z"]).ravel()
     # the refused twin falls back to exactly the model's own ramp (the same operations, bit for
     # bit); the accepted one came another way (another rounding of the same root)
@@ -443,8 +443,8 @@ def test_cold_start_under_a_large_load_follows_the_load(build_dir):
     # (det sign of the shooting Jacobian) says UNSTABLE, and with the fallback on it follows the load.
     q, w, p = model.encode(actuation, loads)
     z0 = model.default_guess(q, w, p)
-    bare = solve_functions(model, CodegenSettings(cold_start_load_number=float("inf"), load_continuation_stages=0))
-    direct = dict(zip(bare["solve_tip"].name_out(), bare["solve_tip"].call([q, w, p, z0])))
+    bare = solve_functions(model, CodegenSettings(cold_start_load_number=float("inf"), continuation=False))
+    direct = dict(zip(bare["solve_tip"].name_out(), bare["solve_tip"].call([q, w, p, z0, 1])))
     assert float(direct["residual_norm"]) <= 1e-9 and int(direct["status"]) == cc.SolveStatus.UNSTABLE
     assert np.linalg.norm(np.asarray(direct["tip_position"]).ravel() - python.tip_position) > 1e-3
     trusting = cc.codegen.generate(model, build_dir, settings=CodegenSettings(cold_start_load_number=float("inf")))
@@ -464,9 +464,9 @@ def test_cold_solve_follows_the_load_where_python_does():
                                  1: (-0.06008670683086771, 0.12726640729117414, -0.04627290603287484),
                                  2: (-0.09915781000968753, 0.04628658783998874, -0.3790144016710131)})
     python = model.solve(actuation, loads)
-    assert python.converged and python.strategy == "load-continuation"
+    assert python.converged and python.strategy == "fast-newton+load-continuation"
     q, w, p = model.encode(actuation, loads)
     solve = solve_functions(model)["solve"]
-    named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p)])))
+    named = dict(zip(solve.name_out(), solve.call([q, w, p, model.default_guess(q, w, p), 1])))
     assert int(named["status"]) == cc.SolveStatus.CONVERGED and float(named["load_continuation"]) == 1.0
     np.testing.assert_allclose(np.asarray(named["tip_position"]).ravel(), python.tip_position, rtol=0, atol=1e-9)

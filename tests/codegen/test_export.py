@@ -48,7 +48,7 @@ int main(void) {  /* print the dense states of the example's solve, one number a
   for (int k = 0; k < CTR_ROBOT_STATE_ROWS * CTR_ROBOT_N_NODES; ++k) states[k] = 12345.0;  /* not zeros */
   ctr_robot_workspace ws;
   if (ctr_robot_workspace_init_solve(&ws)) return 2;
-  if (ctr_robot_solve_shape(&ws, q, w, ctr_robot_design, z0, z, NULL, NULL, states, NULL, NULL, NULL, &status, NULL))
+  if (ctr_robot_solve_shape(&ws, q, w, ctr_robot_design, z0, 1.0, z, NULL, NULL, states, NULL, NULL, NULL, &status, NULL))
     return 2;
   for (int k = 0; k < CTR_ROBOT_STATE_ROWS * CTR_ROBOT_N_NODES; ++k) printf("%.17g\n", states[k]);
   return (int)status;

@@ -37,7 +37,7 @@ def path(count):
 def arguments(generated, role, model, actuation, z):
     q, w, p = model.encode(actuation, LOADS)
     names = generated.function(role).name_in()
-    values = {"q": q, "w": w, "p": p, "z0": z, "z": z, "J0": np.eye(model.n_unknowns)}
+    values = {"q": q, "w": w, "p": p, "z0": z, "cold_start": 0.0, "z": z, "J0": np.eye(model.n_unknowns)}
     return [values[name] for name in names]
 
 
@@ -89,7 +89,7 @@ def test_compiled_equals_the_virtual_machine(model, generated):
             solution = generated.solve(actuation, loads, guess=guess)
             q, w, p = model.encode(actuation, loads)
             z0 = np.zeros(model.n_unknowns) if guess is None else guess
-            named = dict(zip(vm.name_out(), vm.call([q, w, p, z0])))
+            named = dict(zip(vm.name_out(), vm.call([q, w, p, z0, float(guess is None)])))
             reference = model.solution_from_outputs(named, named["z"], converged=True, residual_norm=0.0,
                                                     iterations=-1)
             assert solution.converged and float(named["converged"]) == 1.0

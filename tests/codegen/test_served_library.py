@@ -10,13 +10,14 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import backend
+from ctr_casadi.codegen.backend import solve_without_cold_resolve
 
 from ..conftest import LOAD_PATH_TIP_MM, LOOPED_TIP_MM, SAME_ROOT
 
 @pytest.fixture(scope="module")
 def compiled(build_dir):
     """The C backend without the VM rescue: every row below is the library's own answer."""
-    previous = backend.configure(backend="c", build_dir=str(build_dir), rescue_in_vm=False)
+    previous = backend.configure(backend="c", build_dir=str(build_dir))
     yield
     backend.configure(previous)
 
@@ -31,7 +32,7 @@ def assert_looped_and_unstable(solution):
 
 def test_the_looped_root_is_unstable_on_the_vm(looping_rod, looping_rod_problem):
     with backend.using("vm"):  # the guessed solve before model.solve's cold re-solve
-        assert_looped_and_unstable(looping_rod._solve_in_vm(*looping_rod_problem, 1e-9 * np.ones(looping_rod.n_unknowns), None))
+        assert_looped_and_unstable(solve_without_cold_resolve(looping_rod, *looping_rod_problem, 1e-9 * np.ones(looping_rod.n_unknowns)))
 
 
 def test_issue_table_in_c(looping_rod, looping_rod_problem, compiled):

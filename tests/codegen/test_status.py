@@ -39,13 +39,13 @@ def test_invalid_raw_inputs_are_reported_not_solved(generated, demo_actuation, t
         InvalidInput.NONFINITE_Q: (np.r_[np.nan, demo_actuation.q[1:]], w),
     }
     for bit, (q, w_case) in cases.items():
-        for role, more in (("solve_tip", {"z0": z0}), ("solve", {"z0": z0}),
+        for role, more in (("solve_tip", {"z0": z0, "cold_start": 1.0}), ("solve", {"z0": z0, "cold_start": 1.0}),
                            ("warm_step", {"z0": z0, "J0": np.zeros(model.n_unknowns ** 2)})):
             out = raw(generated, role, q, w_case, **more)
             assert int(out["status"][0]) == cc.SolveStatus.INVALID_INPUT, (bit, role)
             assert bit in InvalidInput(int(out["invalid_input_bits"][0])), (bit, role)
             assert out["converged"][0] == 0 and np.isnan(out["tip_position"]).all()
-    valid = raw(generated, "solve_tip", demo_actuation.q, w, z0=z0)
+    valid = raw(generated, "solve_tip", demo_actuation.q, w, z0=z0, cold_start=1.0)
     assert int(valid["status"][0]) == cc.SolveStatus.CONVERGED and valid["invalid_input_bits"][0] == 0
 
 

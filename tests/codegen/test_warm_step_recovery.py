@@ -46,10 +46,10 @@ def _status(out) -> cc.SolveStatus:
     return cc.SolveStatus(int(out["status"].item()))
 
 
-def _check_cold_root(model, out, cold, q, w, p, settings):
-    """``out`` (a warm step) returned stage 3's converged root: the cold solve's z, its residual
+def _check_cold_root(model, out, cold, q, w, p, settings, stage=3):
+    """``out`` (a warm step) returned ``stage``'s converged root: the cold solve's z, its residual
     and the exact Jacobian there, on the reference det sign."""
-    assert int(out["stage"].item()) == 3 and int(out["chord_steps"].item()) == -1
+    assert int(out["stage"].item()) == stage and int(out["chord_steps"].item()) == -1
     assert _status(out) is cc.SolveStatus.CONVERGED and out["converged"].item() == 1.0
     z = out["z"].ravel()
     np.testing.assert_allclose(z, cold["z"].ravel(), rtol=0, atol=1e-12)
@@ -61,40 +61,45 @@ def _check_cold_root(model, out, cold, q, w, p, settings):
     assert np.sign(np.linalg.det(exact)) == model.reference_det_sign
 
 
-def test_the_snap_is_recovered_by_the_cold_solve(small_model, snap):
+def test_the_snap_is_recovered_by_the_full_solves_ramp(small_model, snap):
+    """Direct Newton from the carried root fails after the snap; the full solve's fallback ramps
+    the load from the unloaded robot solved from zeros (not from the guess), so stage 2 already
+    lands on the cold solve's root, for a carried failed z (not finite) too."""
     model, (q, w, p), settings = small_model, snap, CodegenSettings()
     n_z = model.n_unknowns
     tip = solve_functions(model, settings)["solve_tip"]
-    # the case: the full solve from the carried root fails, a cold one converges
-    from_guess = _outputs(tip, q, w, p, SNAP_Z0)
-    assert _status(from_guess) is cc.SolveStatus.BRANCH_CHANGED
-    cold = _outputs(tip, q, w, p, np.zeros(n_z))
+    direct = _outputs(solve_functions(model, CodegenSettings(continuation=False))["solve_tip"], q, w, p, SNAP_Z0, 0)
+    assert _status(direct) is not cc.SolveStatus.CONVERGED  # the case: Newton from the guess fails
+    cold = _outputs(tip, q, w, p, np.zeros(n_z), 1)
     assert _status(cold) is cc.SolveStatus.CONVERGED
+    from_guess = _outputs(tip, q, w, p, SNAP_Z0, 0)
+    np.testing.assert_allclose(from_guess["z"], cold["z"], rtol=0, atol=1e-12)
     step = warm_step_function(model, settings)
-    _check_cold_root(model, _outputs(step, q, w, p, SNAP_Z0, np.zeros((n_z, n_z))), cold, q, w, p, settings)
-    # a controller that carries a failed step's z (here the failed solve's own, not finite) recovers too
-    for carried in (from_guess["z"].ravel(), np.r_[np.nan, np.zeros(n_z - 1)]):
+    for carried in (SNAP_Z0, np.r_[np.nan, np.zeros(n_z - 1)]):
         out = _outputs(step, q, w, p, carried, np.zeros((n_z, n_z)))
-        _check_cold_root(model, out, cold, q, w, p, settings)
-    assert warm_step_evaluations(3, -1, settings) is None
+        _check_cold_root(model, out, cold, q, w, p, settings, stage=2)
+    assert warm_step_evaluations(2, -1, settings) is None
 
 
-def test_a_zero_guess_is_solved_cold_once(small_model, snap):
-    # z0 = 0: stage 2 is the cold solve already, stage 3 does not repeat it
+def test_a_zero_guess_is_an_ordinary_guess(small_model, snap):
+    # z0 = 0 is a guess like any other (cold_start is the cold start): stage 2 is the full solve
+    # from it (direct Newton first), and the step ends on the cold solve's root either way
     model, (q, w, p) = small_model, snap
     n_z = model.n_unknowns
+    cold = _outputs(solve_functions(model)["solve_tip"], q, w, p, np.zeros(n_z), 1)
     out = _outputs(warm_step_function(model), q, w, p, np.zeros(n_z), np.zeros((n_z, n_z)))
-    assert int(out["stage"].item()) == 2 and _status(out) is cc.SolveStatus.CONVERGED
+    assert int(out["stage"].item()) in (2, 3) and _status(out) is cc.SolveStatus.CONVERGED
+    np.testing.assert_allclose(out["tip_position"], cold["tip_position"], rtol=0, atol=1e-12)
 
 
 def test_a_failed_cold_solve_reports_its_own_status(small_model, snap):
     # Every stage too weak (one Newton iteration, no load ramp): stage 3 ran and its status is
     # the cold solve's, not stage 2's.
     model, (q, w, p) = small_model, snap
-    weak = CodegenSettings(warm_chord_iterations=1, max_iter=1, load_continuation_stages=0)
+    weak = CodegenSettings(warm_chord_iterations=1, max_iter=1, continuation=False)
     n_z = model.n_unknowns
     tip = solve_functions(model, weak)["solve_tip"]
-    cold = _outputs(tip, q, w, p, np.zeros(n_z))
+    cold = _outputs(tip, q, w, p, np.zeros(n_z), 1)
     assert _status(cold) is not cc.SolveStatus.CONVERGED
     out = _outputs(warm_step_function(model, weak), q, w, p, SNAP_Z0, np.zeros((n_z, n_z)))
     assert int(out["stage"].item()) == 3 and out["converged"].item() == 0.0

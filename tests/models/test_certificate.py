@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.codegen.backend import using
+from ctr_casadi.codegen.backend import solve_without_cold_resolve, using
 from ctr_casadi.models.certificate import certificate, jacobi_fields
 from tests.references import planar_link_rod_equilibrium
 
@@ -36,8 +36,8 @@ def link_angles(solution, links=300):
 def test_issue_table_roots_agree_with_the_energy_hessian(rod_model, guess, tip_mm, unstable):
     act, loads = cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (FORCE, 0.0, 0.0)})
     with using("vm"):  # the root the zero guess alone buys (model.solve re-solves it cold: test_cold_resolve.py)
-        sol = rod_model.solve(act, loads) if guess is None else rod_model._solve_in_vm(
-            act, loads, np.zeros(rod_model.n_unknowns), None)
+        sol = rod_model.solve(act, loads) if guess is None else solve_without_cold_resolve(
+            rod_model, act, loads, np.zeros(rod_model.n_unknowns))
     assert sol.residual_norm <= rod_model.settings.tolerance
     np.testing.assert_allclose(sol.tip_position[[0, 2]] * 1e3, tip_mm, atol=0.01)
     reference = planar_link_rod_equilibrium(link_angles(sol), 0.1, straight_rod().tubes[0].bending_stiffness,

@@ -62,7 +62,7 @@ def test_large_tip_force_matches_elastica():
     sol = model.solve(cc.Actuation((0.0,), (0.0,)), cc.Loads(tip_forces={0: (force, 0, 0)}))
     exact = elastica_cantilever_tip(force, 0.1, robot.tubes[0].bending_stiffness)
     assert sol.converged and sol.residual_norm <= model.settings.tolerance
-    assert sol.strategy == "load-continuation"
+    assert sol.strategy == "fast-newton+load-continuation"
     assert abs(sol.tip_position[0] - exact["x"]) < 1e-6
     assert abs(sol.tip_position[2] - exact["z"]) < 1e-6
 

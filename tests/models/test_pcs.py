@@ -50,7 +50,9 @@ def reference_set(table2):
     branch quickly; the reference's own residual decides convergence. The set is the first 24
     STABLE references of 25 draws: draw 19 is an unstable equilibrium (det sign -1 in Cosserat and
     PCS, margin 0.1), where a PCS solve of another order may rightly leave for a stable root, so
-    no error at one equilibrium can be measured there."""
+    no error at one equilibrium can be measured there; the solve reports it BRANCH_CHANGED (the
+    direct root from the start has the other det sign, and the load ramp from the unloaded robot
+    meets a fold)."""
     cosserat = cc.CosseratModel(table2, steps_per_segment=80)
     starter = PCSModel(table2, pieces_per_section=10, order=2)
     cases = []
@@ -59,7 +61,7 @@ def reference_set(table2):
         reference = cosserat.solve(actuation, loads, guess=start.unknowns[: cosserat.n_unknowns])
         if not is_root(reference):
             reference = cosserat.solve(actuation, loads)
-        if reference.status is not cc.SolveStatus.UNSTABLE:
+        if reference.status not in (cc.SolveStatus.UNSTABLE, cc.SolveStatus.BRANCH_CHANGED):
             cases.append((actuation, loads, reference))
     return cases[:24]
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
-from ctr_casadi.codegen.backend import using
+from ctr_casadi.codegen.backend import solve_without_cold_resolve, using
 from studies.cold_starts import checks, run
 from studies.cold_starts.configurations import LOAD_CASES, configurations, study_robots
 from studies.common import read_csv
@@ -92,7 +92,7 @@ def test_a_converged_root_the_certificate_refutes_is_a_failure(looping_rod, loop
     The load-path root is certified and ok."""
     rod, problem = looping_rod, looping_rod_problem
     with using("vm"):  # the guessed solve's own answer (before model.solve's cold re-solve) ...
-        looped = rod._solve_in_vm(*problem, 1e-9 * np.ones(rod.n_unknowns), None)
+        looped = solve_without_cold_resolve(rod, *problem, 1e-9 * np.ones(rod.n_unknowns))
         cold = rod.solve(*problem)
     assert checks.status_name(looped) == "UNSTABLE" and checks.status_name(cold) == "CONVERGED"
     # ... as the C reports it: CONVERGED, stable by the det sign

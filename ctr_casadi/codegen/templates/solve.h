@@ -37,15 +37,17 @@ static inline void ${prefix}_densify_states(double *states) {
 /* Solve the shape with its backbone: z_out (N_Z), tip_position (3), tip_rotation (9),
    states (STATE_ROWS x N_NODES, dense, see above), residual_norm, converged, load_continuation
    (1 if the load ramp ran), status (${PREFIX}_STATUS_*), invalid_input_bits (${PREFIX}_INVALID_*).
+   cold_start nonzero: a cold start (z_guess ignored, may be NULL); 0: z_guess is a guess, even all
+   zeros (see ${prefix}_solve_step).
    Any output pointer but the workspace may be NULL. Outputs must not alias inputs. Returns the
    generated function's status (0 = evaluated); ALWAYS check *status. */
 static inline int ${prefix}_solve_shape(${prefix}_workspace *ws, const double *q, const double *w,
-    ${p_arg}const double *z_guess, double *z_out, double *tip_position, double *tip_rotation,
+    ${p_arg}const double *z_guess, double cold_start, double *z_out, double *tip_position, double *tip_rotation,
     double *states, double *residual_norm, double *converged, double *load_continuation, double *status,
     double *invalid_input_bits) {
   int i = 0, flag;
   ws->arg[i++] = q; ws->arg[i++] = w;
-${set_p}  ws->arg[i++] = z_guess;
+${set_p}  ws->arg[i++] = z_guess; ws->arg[i++] = &cold_start;
   for (casadi_int k = 0; k < ${prefix}_solve_n_out(); ++k) ws->res[k] = NULL;
   ws->res[${i_z}] = z_out; ws->res[${i_tip_position}] = tip_position; ws->res[${i_tip_rotation}] = tip_rotation;
   ws->res[${i_states}] = states; ws->res[${i_residual_norm}] = residual_norm; ws->res[${i_converged}] = converged;

@@ -1,7 +1,7 @@
 /* Controller step that carries the shooting Jacobian J (N_Z x N_Z, column-major) from call to
    call: chord (Broyden-updated) steps with J_guess first, then with a fresh Jacobian, then the
-   full solve from z_guess, then the cold solve from z = 0 (the load ramp from the unloaded robot
-   under a large load; only if the full solve failed and z_guess is not all zeros); none of the
+   full solve from z_guess, then the cold solve (cold_start = 1: the load ramp from the unloaded
+   robot under a large load; only if the full solve failed); none of the
    two solves when generated with warm_step_full_solve=False: see the bound below. Pass the
    returned J_out (and z_out) to the next call. On the first call pass J_guess = zeros: it only
    costs the fallback. stage says which ran: 0 carried J, 1 fresh J, 2 full solve, 3 cold solve

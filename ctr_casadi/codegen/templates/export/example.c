@@ -3,7 +3,7 @@
  *
  * Actuation (the export's, edit q below): ${actuation_text}
  * Loads (edit w below, offsets ${NAME}_W_* of ${name}_controller.h): ${loads_text}
- * Guess: z0 = 0, a cold start (README.md, "The guess").
+ * Guess: none, a cold start (cold_start = 1; README.md, "The guess").
  * Design: ${name}_design, the exported robot's (pass another p of the same layout to solve another robot).
  *
  * Prints the tip position [m], the end of the backbone states [m], the status and converged.
@@ -27,7 +27,7 @@ ${w_lines}
     fprintf(stderr, "example: allocation failed\n");
     return 2;
   }
-  if (${name}_solve_shape(&ws, q, w, ${p_pass}z0, z, tip, rotation, states, &residual_norm, &converged,
+  if (${name}_solve_shape(&ws, q, w, ${p_pass}z0, 1.0, z, tip, rotation, states, &residual_norm, &converged,
                           &load_continuation, &status, &bits)) {
     fprintf(stderr, "example: the generated solve could not be evaluated\n");
     return 2;

@@ -1,13 +1,16 @@
-"""Newton with continuation: honest failures, the fallback paths and the settings."""
+"""The solve policy (``codegen.solve``, run by ``model.solve`` compiled or in the VM): honest failures,
+the fallback paths, the cold start and the settings."""
 
 import json
 
+import casadi as ca
 import numpy as np
 import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.cli import main
-from ctr_casadi.codegen.backend import using
+from ctr_casadi.codegen.backend import using, vm_library
+from ctr_casadi.codegen.solve import _unloaded
 
 from ..conftest import COLD_HEAVY_ACTUATIONS
 
@@ -25,7 +28,7 @@ def test_a_poor_warm_guess_falls_back_to_a_cold_continuation(model, demo_actuati
     warm = model.solve(actuation, loads, guess=other.unknowns)
     cold = model.solve(actuation, loads)
     assert warm.converged and cold.converged
-    assert warm.strategy == "load-continuation"
+    assert warm.strategy == "fast-newton+load-continuation"
     np.testing.assert_allclose(warm.tip_position, cold.tip_position, atol=1e-10)
 
 
@@ -33,8 +36,8 @@ def test_continuation_off_means_direct_newton_only(table2, demo_actuation, table
     model = cc.CosseratModel(table2, steps_per_segment=10,
                              settings=cc.SolverSettings(continuation=False, max_iter=3))
     sol = model.solve(demo_actuation, table3_loads)
-    assert sol.strategy in ("newton", "failed")
-    assert sol.iterations <= 3
+    assert sol.strategy in ("fast-newton", "failed")
+    assert sol.iterations == 1  # one rootfinder call: no ramp
 
 
 def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
@@ -46,22 +49,18 @@ def test_load_continuation_keeps_point_force_locations(model, demo_actuation):
     point = model.solve(actuation, point_loads)
     assert tip.converged and point.converged
     np.testing.assert_allclose(point.tip_position, tip.tip_position, atol=1e-12)
-    # where the continuation starts: the force zeroed, its location kept. (The iteration counts of
-    # the two solves are no test of this: a rejected first stage diverges to NaN in one and stops
-    # at the iteration cap in the other, on rounding, with the same stages accepted.)
-    w = model.encode(actuation, point_loads)[1]
-    starts = []
-    twin_solver = model.solver.continuation_solver
-    follow = twin_solver._continue
-    twin_solver._continue = lambda z, start, end, p_: starts.append(start) or follow(z, start, end, p_)
-    try:
-        assert model.solve(actuation, point_loads).converged
-    finally:
-        twin_solver._continue = follow
+    # where the continuation starts: the force zeroed, its location kept (the graph's own rule)
+    w = np.asarray(model.encode(actuation, point_loads)[1], dtype=float).ravel()
+    start_w = np.asarray(ca_evaluate(_unloaded(model, ca.MX(w)))).ravel()
     forces = model.load_layout.force_mask().astype(bool)
-    ((_, start_w),) = starts
-    np.testing.assert_array_equal(start_w, np.where(forces, 0.0, np.asarray(w, dtype=float).ravel()))
+    np.testing.assert_array_equal(start_w, np.where(forces, 0.0, w))
+    np.testing.assert_array_equal(start_w, model.unloaded_load_vector(point_loads))
     assert 0.145 in start_w[~forces]
+
+
+def ca_evaluate(expression):
+    """The value of a constant MX expression."""
+    return ca.Function("value", [], [expression])()["o0"]
 
 
 def test_a_failed_solve_returns_a_finite_shape_and_strict_json(model, capsys, demo_actuation):
@@ -93,7 +92,7 @@ def test_load_number(table2, demo_actuation):
         (dict(tolerance=0.0), "tolerance must be a positive"),
         (dict(max_iter=None), "max_iter must be an integer"),
         (dict(max_iter=0), "max_iter must be an integer >= 1"),
-        (dict(line_search="no"), "line_search must be True or False"),
+        (dict(continuation="no"), "continuation must be True or False"),
         (dict(cold_start_load_number=-1.0), "cold_start_load_number must be >= 0"),
     ],
 )
@@ -111,7 +110,7 @@ def test_load_continuation_through_a_fast_stretch_of_the_path(table5):
     unloaded = model.solve(actuation)
     loaded = model.solve(actuation, cc.Loads(tip_forces={0: (0.0, -0.005 * 9.81, 0.0)}))
     assert unloaded.converged and loaded.converged
-    assert loaded.strategy == "load-continuation"
+    assert loaded.strategy == "fast-newton+load-continuation"
     assert model.stability(loaded)[1] == model.stability(unloaded)[1]
 
 
@@ -128,38 +127,45 @@ TWIN_MODELS = {  # a model with a coarse twin: Cosserat-8 (twin: 2 RK4 steps), P
 def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table3_loads, actuation, kind):
     """A cold solve under the Table 3 forces follows the load on the coarse twin and polishes on
     the model: the same root as following the load on the model itself; a polish that does not
-    count (here: every polish, ``max_polish_distance`` tiny) falls back to the model's own path."""
+    count (here: every polish, ``max_polish_distance`` tiny) falls back to the model's own path,
+    which costs its own rootfinder calls on top (``iterations``: the solve's rootfinder calls)."""
     def model_with(**settings):
         return TWIN_MODELS[kind](table2, cc.SolverSettings(**settings))
-    def solved_counting_paths(model):
-        """The cold solve, and how often the load was followed on the twin / on the model."""
-        paths = {"twin": 0, "model": 0}
-        for label, solver in (("twin", model.solver.continuation_solver), ("model", model.solver)):
-            def counted(*args, follow=solver._continue, label=label):
-                paths[label] += 1
-                return follow(*args)
-            solver._continue = counted
-        return model.solve(actuation, table3_loads), paths
 
     with using("vm"):
-        twin, twin_paths = solved_counting_paths(model_with())
+        twin = model_with().solve(actuation, table3_loads)
         own = model_with(coarse_continuation=False).solve(actuation, table3_loads)
-        fallback, fallback_paths = solved_counting_paths(model_with(max_polish_distance=1e-12))
+        fallback = model_with(max_polish_distance=1e-12).solve(actuation, table3_loads)
     assert twin.converged and own.converged and fallback.converged
-    assert twin.strategy == own.strategy == fallback.strategy == "load-continuation"
+    assert twin.strategy == own.strategy == fallback.strategy == "fast-newton+load-continuation"
     np.testing.assert_allclose(twin.tip_position, own.tip_position, rtol=0, atol=1e-10)
     np.testing.assert_allclose(fallback.tip_position, own.tip_position, rtol=0, atol=1e-10)
-    assert twin_paths == {"twin": 1, "model": 0}  # the twin's polish counted
-    assert fallback_paths == {"twin": 1, "model": 1}  # refused: the model's own path ran after it
+    # refused: the model's own ramp ran after the twin's ramp and polish (a cold heavy start skips
+    # the direct solve, so own = its unloaded solve, stages and final solve)
+    assert fallback.iterations == twin.iterations + own.iterations
 
 
-def test_the_coarse_twin_solves_under_the_models_current_settings(table2, table3_loads):
-    # ``model.settings = ...; model._solver = None`` (the CLI's idiom) must reach the twin's solver too
+def test_the_solve_follows_the_models_current_settings(table2, table3_loads, demo_actuation):
+    # ``model.settings = ...`` (the CLI's idiom) reaches the solve Function, twin and ramp included
     model = cc.CosseratModel(table2, steps_per_segment=8, point_force_slots=0)
-    model.settings = cc.SolverSettings(tolerance=1e-7, corrector_max_iter=4)
-    model._solver = None
-    twin_solver = model.solver.continuation_solver
-    assert twin_solver.settings.tolerance == 1e-7 and twin_solver.settings.corrector_max_iter == 4
-    assert not twin_solver.settings.coarse_continuation
+    with using("vm"):
+        assert vm_library(model).settings.tolerance == 1e-9
+        model.settings = cc.SolverSettings(tolerance=1e-7, corrector_max_iter=4)
+        library = vm_library(model)
+        assert library.settings.tolerance == 1e-7 and library.settings.corrector_max_iter == 4
+        sol = model.solve(demo_actuation, table3_loads)
+    assert sol.converged and sol.residual_norm <= 1e-7
     no_continuation = cc.CosseratModel(table2, steps_per_segment=8, settings=cc.SolverSettings(continuation=False))
-    assert no_continuation.solver.continuation_solver is None
+    assert no_continuation.settings.load_continuation_stages == 0
+
+
+def test_an_all_zero_guess_is_an_ordinary_guess_and_none_the_cold_start(looping_rod, looping_rod_problem):
+    """``guess=None`` is the only cold start, on both backends: under the looping rod's large load
+    the cold start follows the load (the direct solve is skipped), while an all-zero guess goes
+    to direct Newton first, whose looped root the certificate refutes, and is then solved again
+    from the cold path (strategy says so)."""
+    cold = looping_rod.solve(*looping_rod_problem)
+    zeros = looping_rod.solve(*looping_rod_problem, guess=np.zeros(looping_rod.n_unknowns))
+    assert cold.converged and cold.strategy == "fast-newton+load-continuation"
+    assert zeros.converged and zeros.strategy == "cold-resolve+fast-newton+load-continuation"
+    np.testing.assert_allclose(zeros.tip_position, cold.tip_position, rtol=0, atol=1e-12)

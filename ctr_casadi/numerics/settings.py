@@ -1,0 +1,78 @@
+"""The solve policy's settings: ``SolverSettings``, one field per rule of the generated solve
+(``codegen.solve``: fast_newton, the load ramp of ``codegen.ramp``, the coarse twin and its polish),
+which ``model.solve`` runs compiled or in CasADi's VM. ``codegen.CodegenSettings`` extends it
+with what to generate and how to compile, so every policy field is defined here once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from ..description.validation import count, flag, number, positive, setting, validate_fields
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How a solve iterates: the rootfinder, the cold-start rule and the load ramp."""
+
+    tolerance: float = setting(1e-9, positive())
+    """Convergence threshold on the max-abs residual [1/m] (residuals are curvatures): fast_newton
+    stops below it, and a result counts as converged only if it is below it."""
+    max_iter: int = setting(30, count(1))
+    """Newton iterations of the direct solve and of the final solve at the full load."""
+    continuation: bool = setting(True, flag())
+    """If the direct solve fails (or lands on the unstable branch under a load), solve the
+    unloaded robot from zeros and follow the load with the adaptive ramp (``codegen.ramp``)."""
+    continuation_steps: int = setting(4, count(1))
+    """The ramp's first step is 1 / this of the load (then adapted)."""
+    corrector_max_iter: int = setting(6, count(1))
+    """A ramp stage (and the coarse twin's polish) counts only if fast_newton converges within
+    this many iterations; otherwise the step is halved."""
+    cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
+    """On a cold start (no guess), loads whose load number (force x l_1^2 / EI_1 summed over the
+    loads, ``ShapeModel.load_number_function``) exceeds this are followed from the unloaded robot
+    instead of tried by direct Newton, which can converge there to an unstable (looped)
+    equilibrium; ``inf`` disables it."""
+    max_continuation_solves: int = setting(64, count(1))
+    """Budget of stage solves of one ramp (a loop in C: the code size does not grow with it);
+    where the coarse twin's ramp and polish do not count, the ramp on the model has its own."""
+    min_continuation_step: float = setting(1e-3, number(0.0, 1.0, low_open=True))
+    """The ramp fails (status BRANCH_CHANGED) once its step is below this fraction of the load: a
+    fold of the load path (the robot snaps) or a fork."""
+    max_corrector_ratio: float = setting(0.5, positive())
+    """A ramp stage whose corrector lands farther from the tangent prediction than this times
+    (the predictor step + a floor of 1e-6 (1 + max|z|)) is rejected and halved (it jumped
+    branches, ``codegen.ramp``)."""
+    coarse_continuation: bool = setting(True, flag())
+    """Follow the load first on the model's coarse twin (``ShapeModel.continuation_model``: the
+    same physics on a coarser grid, whose Jacobian is several times cheaper) and polish its root
+    on the model; only if the polish does not count (``max_polish_distance``) is the load
+    followed on the model. No effect on a model without a coarse twin."""
+    max_polish_distance: float = setting(0.1, positive())
+    """The polish of the coarse twin's root counts only if it converges within
+    ``corrector_max_iter`` iterations, on the reference branch (det sign), and no farther than this
+    times (1 + max|z_coarse|) from it (the two grids' roots differ by 0.2 % of that in the median,
+    1.4 % at most, over 50 Table 4 configurations of Cosserat-12: a polish that moves farther
+    has left the branch the coarse continuation followed)."""
+    chord_iterations: int = setting(0, count(0))
+    """If > 0, try a chord Newton first (the Jacobian at the guess only, then this many
+    residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
+    for warm starts; the result then agrees with the plain solve to the tolerance, not to
+    rounding. 0 (default): fast_newton only."""
+    derivative_directions: int = setting(2, count(1))
+    """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
+    built for this many directions at once and called repeatedly. Measured on the Cosserat graph
+    (MX + mapaccum): 2 gives ~3x smaller C and a faster Jacobian than all directions at once."""
+
+    def __post_init__(self):
+        validate_fields(self)
+
+    @property
+    def load_continuation_stages(self) -> int:
+        """The ramp's budget of stage solves: ``max_continuation_solves``, 0 without ``continuation``."""
+        return self.max_continuation_solves if self.continuation else 0
+
+    def solver_settings(self) -> "SolverSettings":
+        """These settings' policy fields alone (a plain ``SolverSettings``): the key under which
+        solves that differ only in how they are compiled share one solve Function."""
+        return SolverSettings(**{f.name: getattr(self, f.name) for f in fields(SolverSettings)})
