@@ -125,7 +125,7 @@ def compiled(build_dir):
 #: A straight rod (OD 0.5 mm, 100 mm, E 70 GPa) under 0.5 N along +x at its tip, F l^2 / EI = 23:
 #: the load path ends at LOAD_PATH_TIP_MM (x, z); direct Newton from a zero guess lands on a
 #: looped, unstable root at LOOPED_TIP_MM (tests/models/test_certificate.py, test_cold_resolve.py,
-#: tests/codegen/test_served_library.py).
+#: tests/runtime/test_served_library.py).
 LOAD_PATH_TIP_MM, LOOPED_TIP_MM = (87.84, 29.30), (-18.42, 16.21)
 
 

@@ -290,7 +290,7 @@ def certify_node_by_node(arc_length, config, momentum, ends, end_names=None, tol
 
 
 def reference_load_continuation(model, corrector, z, q, w_start, w_end, p, settings):
-    """An independent numpy loop of the load ramp's rules (``codegen.ramp``, the package's one
+    """An independent numpy loop of the load ramp's rules (``policy.ramp``, the package's one
     continuation loop): tangent predictor dz/dt = -J^-1 dr/dw (w_end - w_start) from the model's
     exact Jacobian, ``corrector(z_guess, q, w) -> (z, converged)``, a step accepted if the
     corrector converged, kept the start's det sign and landed within ``max_corrector_ratio``

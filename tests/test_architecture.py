@@ -24,12 +24,14 @@ LAYERS = {
     "numerics": 2,
     "models": 3,
     "analysis": 4,
-    "codegen": 5,
-    "apps": 6,
-    "calibrate": 6,
-    "design": 6,
-    "cli": 7,
-    "bench": 7,
+    "policy": 5,
+    "runtime": 6,
+    "codegen": 7,
+    "apps": 8,
+    "calibrate": 8,
+    "design": 8,
+    "cli": 9,
+    "bench": 9,
     "presets": 0,  # ctr_casadi/presets.py: the name docs/conventions.md uses for description.presets
 }
 TOP = max(LAYERS.values()) + 1
@@ -216,8 +218,8 @@ def test_a_function_local_upward_import_is_found():
     problems = upward_imports({f"{PACKAGE}.layout.segments": ast.parse(source)})
     assert len(problems) == 3, problems
     report = "\n".join(problems)
-    assert "segments.py:3: ctr_casadi.layout.segments (layer 1) imports ctr_casadi.apps.paths (layer 6)" in report
-    assert "segments.py:4: ctr_casadi.layout.segments (layer 1) imports ctr_casadi.cli (layer 7)" in report
+    assert "segments.py:3: ctr_casadi.layout.segments (layer 1) imports ctr_casadi.apps.paths (layer 8)" in report
+    assert "segments.py:4: ctr_casadi.layout.segments (layer 1) imports ctr_casadi.cli (layer 9)" in report
     assert "segments.py:5: ctr_casadi.layout.segments (layer 1) imports ctr_casadi.models.pcs (layer 3)" in report
 
 

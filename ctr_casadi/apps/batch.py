@@ -32,7 +32,7 @@ import numpy as np
 
 from ..codegen import CodegenSettings, GeneratedModel, solve_functions
 from ..codegen.backend import compiled_library
-from ..codegen.solve import solve_settings
+from ..policy.solve import solve_settings
 from ..description.loads import Loads
 from ..description.robot import Actuation, validate_actuations
 from ..models.base import ShapeModel

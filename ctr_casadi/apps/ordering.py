@@ -1,5 +1,5 @@
 """An order of many configurations in which each one is a neighbour of the one before, so that a
-chained warm step (``codegen.batch_chain``) starts every solve close to its root.
+chained warm step (``policy.batch_chain``) starts every solve close to its root.
 
 The order is a Hilbert curve through the actuation space: every coordinate scaled to [0, 1] by
 its range in the batch and then by a weight, quantized to a few bits, and the points sorted by

@@ -6,7 +6,7 @@ The chain (``chain_solve``):
 1. orders the K configurations along a weighted Hilbert curve (``ordering``), so each starts
    warm from its predecessor;
 2. cuts the order into one contiguous chunk per thread;
-3. runs each chunk through ``<name>_batch_chain`` (``codegen.batch_chain``), one foreign call per
+3. runs each chunk through ``<name>_batch_chain`` (``policy.batch_chain``), one foreign call per
    block of B configurations, the carry (z, J) passed from block to block. A C-contiguous (K, m)
    array's block of B rows IS the m x B column-major input or output of that call, so blocks
    are passed and written in place by pointer; the threads' calls run in parallel (ctypes

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..codegen import CodegenSettings, GeneratedModel, backend, default_build_dir, generate
-from ..codegen.warm_step import warm_step_bound, warm_step_evaluations
+from ..policy.warm_step import warm_step_bound, warm_step_evaluations
 from ..description.robot import Actuation
 from ..models.base import ShapeModel
 from .cases import MODEL_CASES, actuation_path, codegen_directions

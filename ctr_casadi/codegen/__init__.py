@@ -30,13 +30,14 @@ on stderr (``announce``). ``export(model, directory)`` (``export``) writes the C
 folder that builds on its own with CMake (sources, a controller header with the robot's design,
 ``CMakeLists.txt``, ``example.c``, ``README.md``; ``ctr-casadi export``).
 
-The modules: ``settings`` (``CodegenSettings``, compiler and build-folder lookup), ``plan`` (a
-library's Functions, name and hash), ``announce``, ``export`` and ``export_text``, ``solve``,
-``warm_step``, ``batch_chain``, ``roles`` (which Functions go into a library), ``header``,
-``build``, ``ctypes_api`` (``CompiledFunction``, ``Workspace``, ``Sparsity``), ``stepper``
-(``WarmStepper``), ``runtime`` (``GeneratedModel``), ``functions`` (``compile_functions``),
-``backend`` (the compiled backend of ``model.solve``, ``follow_path``, ``tip_jacobians``:
-registered with ``models.backends`` on import; ``CTR_CASADI_BACKEND`` = auto / c / vm).
+The modules: ``settings`` (the build folder), ``plan`` (a library's Functions, name and hash),
+``announce``, ``export`` and ``export_text``, ``roles`` (which Functions go into a library),
+``header``, ``build``, ``functions`` (``compile_functions``), ``backend`` (the backend of
+``model.solve``, ``follow_path``, ``tip_jacobians``: registered with ``models.backends`` on import;
+``CTR_CASADI_BACKEND`` = auto / c / vm). The Functions it generates are the solve policy's
+(``ctr_casadi.policy``: solve, ramp, warm step, batch chain, ``CodegenSettings``), which the VM
+evaluates where nothing is compiled; calling a library from Python is ``ctr_casadi.runtime``
+(``GeneratedModel``, ``WarmStepper``, ``CompiledFunction``). Their public names are re-exported here.
 """
 
 from __future__ import annotations
@@ -44,20 +45,21 @@ from __future__ import annotations
 from dataclasses import fields, replace
 
 from ..models.base import ShapeModel
+from ..policy.batch_chain import BATCH_CHAIN_OUTPUTS, batch_chain_function
+from ..policy.settings import CodegenSettings
+from ..policy.solve import rootfinder, solve_functions
+from ..policy.warm_step import WARM_STEP_OUTPUTS, warm_step_function
+from ..runtime.ctypes_api import CompiledFunction, Sparsity, Workspace
+from ..runtime.generated_model import GeneratedModel, TipSolve
+from ..runtime.stepper import WarmStep, WarmStepper
 from . import backend
 from .build import build_hash
-from .functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 from .export import Export, export, export_files
+from .functions import CompiledFunctions, FunctionBuildSettings, compile_functions
 from .header import controller_header
 from .plan import LibraryPlan, build_plan, plan_library
 from .roles import generated_function_roles, generated_functions
-from .batch_chain import BATCH_CHAIN_OUTPUTS, batch_chain_function
-from .ctypes_api import CompiledFunction, Sparsity, Workspace
-from .runtime import GeneratedModel, TipSolve
-from .settings import CodegenSettings, default_build_dir
-from .solve import rootfinder, solve_functions
-from .stepper import WarmStep, WarmStepper
-from .warm_step import WARM_STEP_OUTPUTS, warm_step_function
+from .settings import default_build_dir
 
 
 def _settings_with(settings: CodegenSettings | None, overrides: dict) -> CodegenSettings:

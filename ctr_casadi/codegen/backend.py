@@ -60,10 +60,10 @@ from ..numerics.stability import det_sign, stability_margin
 from ..numerics.status import SolveStatus
 from .announce import announce_build
 from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
-from .runtime import GeneratedModel
-from .served_library import ModelLibrary
-from .settings import CodegenSettings, find_compiler
-from .vm_library import VMLibrary
+from ..runtime.generated_model import GeneratedModel
+from ..runtime.served_library import ModelLibrary
+from ..policy.settings import CodegenSettings, find_compiler
+from ..policy.vm_library import VMLibrary
 
 #: Environment variable that chooses the backend when ``BackendSettings.backend`` is None.
 BACKEND_ENV = "CTR_CASADI_BACKEND"

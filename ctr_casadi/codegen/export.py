@@ -30,7 +30,8 @@ from .build import read_build, write_sources
 from .export_text import example_fields, readme_fields
 from .header import controller_header, template
 from .plan import LibraryPlan, build_plan, plan_library
-from .settings import CodegenSettings, default_build_dir
+from ..policy.settings import CodegenSettings
+from .settings import default_build_dir
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,8 @@ from ..description.validation import one_of, optional, setting, text, validate_f
 from .announce import announce_functions
 from .build import Build, build_hash, build_library
 from .roles import named_for_c
-from .settings import CC_ENV, default_build_dir, find_compiler, resolve_cflags
+from ..policy.settings import CC_ENV, find_compiler, resolve_cflags
+from .settings import default_build_dir
 
 BACKENDS = ("auto", "c", "vm")
 #: The flags every library of this module gets after the optimization flag.

@@ -26,9 +26,9 @@ from ..description.robot import TUBE_PARAMETERS
 from ..layout.validity import REASONS, InvalidInput
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
-from .settings import CodegenSettings
-from .solve import output_names
-from .warm_step import warm_step_bound
+from ..policy.settings import CodegenSettings
+from ..policy.solve import output_names
+from ..policy.warm_step import warm_step_bound
 
 _TEMPLATES = resources.files(__package__) / "templates"
 

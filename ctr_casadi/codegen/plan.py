@@ -22,7 +22,8 @@ from .announce import announce_build
 from .build import Build, build_hash, build_library
 from .header import controller_header
 from .roles import PYTHON_ONLY_ROLES, generated_function_roles, named_for_c
-from .settings import DEFAULT_CFLAGS, CodegenSettings, default_build_dir, find_compiler, resolve_cflags
+from ..policy.settings import DEFAULT_CFLAGS, CodegenSettings, find_compiler, resolve_cflags
+from .settings import default_build_dir
 
 
 @dataclass(frozen=True)

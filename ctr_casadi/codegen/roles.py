@@ -14,10 +14,10 @@ import numpy as np
 from ..analysis.jacobians import tip_jacobian_function
 from ..models.base import ShapeModel
 from ..models.certificate import field_basis, jacobi_expressions
-from .batch_chain import batch_chain_function
-from .settings import CodegenSettings
-from .solve import design_input, function_prefix, rootfinder, solve_functions
-from .warm_step import warm_step_function
+from ..policy.batch_chain import batch_chain_function
+from ..policy.settings import CodegenSettings
+from ..policy.solve import design_input, function_prefix, rootfinder, solve_functions
+from ..policy.warm_step import warm_step_function
 
 #: Roles that are for Python callers only: controllers get no workspace for them in the header
 #: (the full solve's state matrix, the model graph, the shooting Jacobian the Python backend's

@@ -229,7 +229,7 @@ class ShapeModel:
     @property
     def continuation_model(self) -> "ShapeModel | None":
         """The coarse twin on which load continuation runs before the root is polished on this
-        model (``SolverSettings.coarse_continuation``, ``codegen.solve``): the same physics, robot, point-force slots
+        model (``SolverSettings.coarse_continuation``, ``policy.solve``): the same physics, robot, point-force slots
         and z, q, w, p layouts on a coarser grid. None (here): the load is followed on the model
         itself."""
         return None

@@ -1,6 +1,6 @@
 """The geometrically exact Cosserat-rod model of externally loaded CTRs (Rucker, Jones & Webster,
 IEEE T-RO 2010), in the Bishop frame of docs/conventions.md. This file holds the physics only;
-the solve is ``ctr_casadi.codegen.solve``.
+the solve is ``ctr_casadi.policy.solve``.
 
 State along s (one column of the graph's state matrix):
     y = [s, p (3), R_B (9, column-major), m (3), theta (n), tau (n)]
@@ -138,7 +138,7 @@ class CosseratContinuationModel(CosseratModel):
     """A Cosserat model's coarse twin (``CosseratModel.continuation_model``): the model's robot,
     point-force slots and ``skip_empty_segments`` at ``CONTINUATION_STEPS_PER_SEGMENT``, under its
     own name, so that its Functions and generated C never share a name with the model's. (The
-    solves use the model's settings: ``ShapeModel.solver``, ``codegen.solve``.) A subclass that
+    solves use the model's settings: ``ShapeModel.solver``, ``policy.solve``.) A subclass that
     changes the physics must override ``continuation_model``."""
 
     name = "cosserat_continuation"

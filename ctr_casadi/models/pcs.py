@@ -1,6 +1,6 @@
 """The piecewise-constant-strain (piecewise helix) CTR model of Pourafzal, Talebi & Rabenorosoa
 (the seed paper, §2), in the Bishop frame of docs/conventions.md. Physics only; solves are
-``codegen.solve`` (fast_newton with the load ramp, the default) and ``numerics.lyapunov`` (the paper's internal loop,
+``policy.solve`` (fast_newton with the load ramp, the default) and ``numerics.lyapunov`` (the paper's internal loop,
 Theorem 2).
 
 The exposed robot is cut at its transition points (``layout.segments``: tube tips, starts of
@@ -351,7 +351,7 @@ class PCSContinuationModel(PCSModel):
     slots and ``skip_empty_segments``, shooting formulation, at ``CONTINUATION_ORDER`` with
     ``CONTINUATION_PIECES_PER_SECTION``, under its own name, so that its Functions and generated C
     never share a name with the model's. (The solves use the model's settings:
-    ``ShapeModel.solver``, ``codegen.solve``.) It has no twin itself."""
+    ``ShapeModel.solver``, ``policy.solve``.) It has no twin itself."""
 
     name = "pcs_continuation"
 

@@ -19,7 +19,7 @@ that reaches ``max_iter`` or produces a non-finite value returns ``converged=Fal
 ``Solution.residual_norm`` is the max-abs of the full residual [tau_L - tau_w, P - xi(P)].
 
 Use it to put the paper's loop beside Newton (iterations, time, result); the default solver of
-every model stays Newton with the exact Jacobian (``codegen.solve``).
+every model stays Newton with the exact Jacobian (``policy.solve``).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The solve policy's settings: ``SolverSettings``, one field per rule of the generated solve
-(``codegen.solve``: fast_newton, the load ramp of ``codegen.ramp``, the coarse twin and its polish),
+(``policy.solve``: fast_newton, the load ramp of ``policy.ramp``, the coarse twin and its polish),
 which ``model.solve`` runs compiled or in CasADi's VM. ``codegen.CodegenSettings`` extends it
 with what to generate and how to compile, so every policy field is defined here once.
 """
@@ -22,7 +22,7 @@ class SolverSettings:
     """Newton iterations of the direct solve and of the final solve at the full load."""
     continuation: bool = setting(True, flag())
     """If the direct solve fails (or lands on the unstable branch under a load), solve the
-    unloaded robot from zeros and follow the load with the adaptive ramp (``codegen.ramp``)."""
+    unloaded robot from zeros and follow the load with the adaptive ramp (``policy.ramp``)."""
     continuation_steps: int = setting(4, count(1))
     """The ramp's first step is 1 / this of the load (then adapted)."""
     corrector_max_iter: int = setting(6, count(1))
@@ -42,7 +42,7 @@ class SolverSettings:
     max_corrector_ratio: float = setting(0.5, positive())
     """A ramp stage whose corrector lands farther from the tangent prediction than this times
     (the predictor step + a floor of 1e-6 (1 + max|z|)) is rejected and halved (it jumped
-    branches, ``codegen.ramp``)."""
+    branches, ``policy.ramp``)."""
     coarse_continuation: bool = setting(True, flag())
     """Follow the load first on the model's coarse twin (``ShapeModel.continuation_model``: the
     same physics on a coarser grid, whose Jacobian is several times cheaper) and polish its root

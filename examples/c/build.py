@@ -17,7 +17,7 @@ import subprocess
 from pathlib import Path
 
 import ctr_casadi as cc
-from ctr_casadi.codegen.settings import resolve_cflags
+from ctr_casadi.policy.settings import resolve_cflags
 
 HERE = Path(__file__).resolve().parent
 NAME = "ctr_robot"

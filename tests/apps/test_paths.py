@@ -86,6 +86,23 @@ def test_rotation_through_pi_snaps_and_is_flagged():
     assert margins[12] < 0.5 * np.median(margins)
 
 
+def test_the_margins_go_to_zero_on_the_way_to_the_snap():
+    """Issue 20's path to a snap: rotating tube 1 of the snap robot from 120 to 196 deg in 4 deg
+    steps, the certificate's margin and the smallest singular value fall at every step toward
+    the snap (to 18 % and 22 % of their values at 120 deg at the last step before it), and the
+    step that jumps to the mirror branch is flagged; past it both recover."""
+    model = cc.CosseratModel(snap_robot(), steps_per_segment=10)
+    alphas = np.radians(np.arange(120, 200, 4))
+    result = cc.follow_path(model, [cc.Actuation((a, 0.0), (0.2, 0.2)) for a in alphas], progress=False)
+    assert result.converged and all(step.solution.stable for step in result.steps)
+    (snap,) = result.snaps
+    certificate = np.array([step.solution.certificate_margin for step in result.steps])
+    singular = np.array([step.stability_margin for step in result.steps])
+    assert np.all(np.diff(certificate[:snap]) < 0) and np.all(np.diff(singular[:snap]) <= 0)
+    assert certificate[snap - 1] < 0.25 * certificate[0] and singular[snap - 1] < 0.25 * singular[0]
+    assert certificate[snap] > certificate[snap - 1] and singular[snap] > singular[snap - 1]
+
+
 def test_the_same_robot_does_not_snap_without_relative_rotation_through_pi():
     robot = snap_robot()
     model = cc.CosseratModel(robot, steps_per_segment=10)

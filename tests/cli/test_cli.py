@@ -15,7 +15,7 @@ from ctr_casadi.apps.actuation_files import write_actuations_csv
 from ctr_casadi.cli import main
 from ctr_casadi.cli.commands import demo_actuation
 from ctr_casadi.codegen.backend import using
-from ctr_casadi.codegen.settings import find_compiler
+from ctr_casadi.policy.settings import find_compiler
 
 from ..conftest import ROUND_OFF
 

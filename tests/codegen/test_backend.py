@@ -4,7 +4,7 @@ Jacobians, the input checks, the one no-compiler warning, a failure reported as 
 
 The rest of the suite runs the VM (tests/conftest.py); here one small model (Cosserat, 4 RK4 steps
 per segment) is compiled once, in the session's build folder (the same library as
-tests/codegen/test_runtime.py builds).
+tests/runtime/test_generated_model.py builds).
 """
 
 import warnings
@@ -15,7 +15,8 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.analysis.jacobians import tip_jacobians
-from ctr_casadi.codegen import backend, functions, served_library, solve_functions, warm_step_function
+from ctr_casadi.codegen import backend, functions, solve_functions, warm_step_function
+from ctr_casadi.runtime import served_library
 from ctr_casadi.codegen.build import build_library
 from ctr_casadi.models.solution import STATE_FIELDS, LazySolution
 from ctr_casadi.numerics.status import SolveStatus
@@ -44,7 +45,7 @@ def vm_solution(model, actuation, loads, guess=None):
 def vm_strategy_of_a_cold_table3_solve(model) -> str:
     """The strategy a cold VM solve of ``path(1)[0]`` under the Table 3 loads must report: their
     load number (~50) is above ``cold_start_load_number``, so the VM follows the load from the
-    unloaded robot (codegen.solve), never tries direct Newton first."""
+    unloaded robot (policy.solve), never tries direct Newton first."""
     assert model.load_number(path(1)[0], LOADS) > model.settings.cold_start_load_number
     return "fast-newton+load-continuation"
 

@@ -64,7 +64,8 @@ def test_workspace_and_dask_sweep(tmp_path):
     assert np.all(np.isfinite(tips)) and np.all(tips[:, 2] > 0)
     # the workspace model (PCS order 4, 1 piece per section) against Cosserat at 3 checked rows
     assert workspace["reference_rows"] == 3
-    assert 0 < workspace["tip_error_vs_cosserat_max_um"] < 1000
+    # the study's own 200 checked rows: 54 um mean, 370 um at most (README); a wrong model is mm off
+    assert 0 < workspace["tip_error_vs_cosserat_max_um"] < 400
     # the Dask sweep (LocalCluster, 2 workers) gives the same results as the local one
     assert summary["dask_equals_local"] is True
     rows = read_csv(out / "design_sweep.csv")
@@ -97,10 +98,15 @@ def test_table4_timing(tmp_path):
     models = {r["model"] for r in rows}
     assert any(m.startswith("PCC") for m in models) and any("Lyapunov" in m for m in models)
     assert any(m.startswith("Cosserat") for m in models)
+    # the paper's Table 4 beside every row (s per configuration: distributed force, point force)
+    paper = {"PCC": (0.0012, 0.0012), "PCS": (0.069, 0.0115), "Cosserat": (236.8, 72.6)}
     for row in rows:
-        assert float(row["mean_time_s"]) > 0
-        assert float(row["paper_mean_time_s"]) > 0
+        family = next(name for name in paper if row["model"].startswith(name))
+        expected = paper[family][0 if row["load_case"] == "distributed force" else 1]
+        assert float(row["paper_mean_time_s"]) == expected, row["model"]
+        assert int(row["converged"]) <= int(row["configurations"])
     newton = [r for r in rows if r["model"] == "PCS order 2, N=10, Newton"]
+    assert len(newton) == 2  # both load cases
     assert all(int(r["converged"]) == summary["configurations"] for r in newton)
 
 

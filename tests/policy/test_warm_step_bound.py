@@ -8,7 +8,7 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings, controller_header, warm_step_function
-from ctr_casadi.codegen.warm_step import warm_step_bound, warm_step_evaluations
+from ctr_casadi.policy.warm_step import warm_step_bound, warm_step_evaluations
 
 CHORD = 2
 BOUNDED = CodegenSettings(warm_chord_iterations=CHORD, warm_step_full_solve=False)

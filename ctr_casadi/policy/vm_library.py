@@ -1,8 +1,8 @@
 """The solve policy in CasADi's virtual machine: where no library is compiled (backend "vm", no C
 compiler), ``model.solve`` evaluates the very Function the C is generated from
-(``codegen.solve.solve_functions``: validation, fast_newton, the load ramp, the coarse twin and
+(``policy.solve.solve_functions``: validation, fast_newton, the load ramp, the coarse twin and
 its polish, the judgement), so both backends follow one policy, written once, and agree on every
-status (``tests/codegen/test_vm_library.py``).
+status (``tests/policy/test_vm_library.py``).
 
 ``VMLibrary`` has the methods of ``served_library.ModelLibrary`` that the backend calls (``solve``,
 ``judge_point``, ``point``), without a warm step: a guessed solve is the solve Function with
@@ -28,12 +28,16 @@ _NOT_EXTRAS = ("z", "backbone", "residual_norm", "converged", "load_continuation
                "solves")
 
 
-def strategy_of(load_continuation: bool, converged: bool) -> str:
-    """``Solution.strategy`` of a generated solve (VM or C): "fast-newton" (the direct solve
-    answered), "fast-newton+load-continuation" (the load ramp did), "failed"."""
+def strategy_of(load_continuation: float, converged: bool) -> str:
+    """``Solution.strategy`` of a generated solve (VM or C) from its ``load_continuation`` output:
+    "fast-newton" (0: the direct solve answered), "fast-newton+load-continuation" (1: the load
+    ramp did), "fast-newton+rotation+load-continuation" (2: the tube rotations were ramped in
+    first), "failed" (not converged)."""
     if not converged:
         return "failed"
-    return "fast-newton+load-continuation" if load_continuation else "fast-newton"
+    if load_continuation > 1.5:
+        return "fast-newton+rotation+load-continuation"
+    return "fast-newton+load-continuation" if load_continuation > 0.5 else "fast-newton"
 
 
 class VMLibrary:
@@ -60,13 +64,13 @@ class VMLibrary:
             out = self.function.call({"q": q, "w": w, "p": p, "z0": z0, "cold_start": float(guess is None)})
         elapsed = time.perf_counter() - start
         status = SolveStatus(int(out["status"]))
-        converged, ramp = status is SolveStatus.CONVERGED, bool(float(out["load_continuation"]) > 0.5)
+        converged, continued = status is SolveStatus.CONVERGED, float(out["load_continuation"])
         outputs = {name: np.asarray(value) for name, value in out.items() if name not in _NOT_EXTRAS}
         return model.solution_from_outputs(
             outputs, np.asarray(out["z"], dtype=float).ravel(), converged=converged, status=status,
             residual_norm=float(out["residual_norm"]), iterations=int(out["solves"]),
             stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
-            strategy=strategy_of(ramp, converged), load_continuation=ramp, solve_time_s=elapsed,
+            strategy=strategy_of(continued, converged), load_continuation=continued > 0.5, solve_time_s=elapsed,
             actuation=actuation, loads=loads)
 
     def point(self, solution, robot):

@@ -21,7 +21,7 @@ from ..models.certificate import certificate
 from ..models.solution import LazySolution
 from ..numerics.stability import stability_margin
 from ..numerics.status import SolveStatus
-from .runtime import GeneratedModel
+from .generated_model import GeneratedModel
 from .stepper import _STATUS_BY_VALUE
 
 
@@ -118,7 +118,7 @@ class ModelLibrary:
             stepper.reset(self.model._check_guess(guess))
         (z, tip_position, tip_rotation, _), (_, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
         status, last = _STATUS_BY_VALUE[int(status[0])], int(stage[0])
-        # whether the step's answer is the cold solve's (stage 3, codegen.warm_step): read by the backend
+        # whether the step's answer is the cold solve's (stage 3, policy.warm_step): read by the backend
         self.local.cold_ran = last == 3
         if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None

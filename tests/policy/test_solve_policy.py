@@ -1,6 +1,7 @@
-"""The solve policy (``codegen.solve``, run by ``model.solve`` compiled or in the VM): honest failures,
+"""The solve policy (``policy.solve``, run by ``model.solve`` compiled or in the VM): honest failures,
 the fallback paths, the cold start and the settings."""
 
+import dataclasses
 import json
 
 import casadi as ca
@@ -10,7 +11,7 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.cli import main
 from ctr_casadi.codegen.backend import using, vm_library
-from ctr_casadi.codegen.solve import _unloaded
+from ctr_casadi.policy.solve import _unloaded
 
 from ..conftest import COLD_HEAVY_ACTUATIONS
 
@@ -169,3 +170,27 @@ def test_an_all_zero_guess_is_an_ordinary_guess_and_none_the_cold_start(looping_
     assert cold.converged and cold.strategy == "fast-newton+load-continuation"
     assert zeros.converged and zeros.strategy == "cold-resolve+fast-newton+load-continuation"
     np.testing.assert_allclose(zeros.tip_position, cold.tip_position, rtol=0, atol=1e-12)
+
+
+def test_a_failed_unloaded_solve_ramps_the_rotations_in_from_the_untwisted_robot():
+    """The lab 2-tube robot (inner tube 5 % more curved), PCS order 4, 1 piece per section, at
+    alpha = (-1.228, 1.519) rad: direct Newton from zero fails on the unloaded robot, so the solve
+    ramps the relative rotation in from the untwisted robot (strategy says so) and lands on the
+    root a slow reference reaches: tube 2 rotated from alpha_1 in 200 warm-started steps."""
+    from pathlib import Path
+
+    lab = cc.Robot.from_file(Path(__file__).resolve().parents[2] / "examples" / "robots" / "lab_2tube.toml")
+    inner = dataclasses.replace(lab.tubes[0], precurvature=1.05 * lab.tubes[0].precurvature)
+    robot = cc.Robot((inner, lab.tubes[1]))
+    model = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0)
+    alpha, beta = (-1.2281787032278069, 1.519002020124132), (0.13403604498366606, 0.05039652501672214)
+    direct = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0,
+                         settings=cc.SolverSettings(continuation=False))
+    assert not direct.solve(cc.Actuation(alpha, beta)).converged  # the case: direct Newton fails
+    solution = model.solve(cc.Actuation(alpha, beta))
+    assert solution.converged and solution.stable
+    assert solution.strategy == "fast-newton+rotation+load-continuation"
+    turns = [cc.Actuation((alpha[0], alpha[0] + t * (alpha[1] - alpha[0])), beta) for t in np.linspace(0, 1, 201)]
+    slow = cc.follow_path(model, turns, progress=False)
+    assert slow.converged and not any(step.snap for step in slow.steps)
+    np.testing.assert_allclose(solution.tip_position, slow.steps[-1].solution.tip_position, rtol=0, atol=1e-12)

@@ -11,7 +11,7 @@ its two mirror images the robot takes is not decided by the model, so no side is
 
 ``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves)`` moves the problem from (q0, w0)
 (solved by z_start) to (q1, w1): the load ramp (q0 = q1: the load from the unloaded robot) and the
-rotation ramp (w0 = w1: the tube rotations from the untwisted robot, ``codegen.solve``). It carries
+rotation ramp (w0 = w1: the tube rotations from the untwisted robot, ``policy.solve``). It carries
 
     S = [t, dt, done, failed, solves, sign0, z, dz/dt]
 

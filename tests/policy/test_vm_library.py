@@ -1,4 +1,4 @@
-"""One solve policy, two engines (``codegen.vm_library``): with backend "vm", ``model.solve``
+"""One solve policy, two engines (``policy.vm_library``): with backend "vm", ``model.solve``
 evaluates the very Function the C is generated from, so the VM and the compiled backend agree on
 every status and every root (to rounding: the same iterates in two engines), cold and guessed,
 loaded and not, with the same ``iterations`` (rootfinder calls), ``strategy`` and
@@ -9,7 +9,7 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import backend
-from ctr_casadi.codegen.vm_library import VMLibrary
+from ctr_casadi.policy.vm_library import VMLibrary
 from ctr_casadi.models import backends
 
 from ..conftest import COLD_HEAVY_ACTUATIONS

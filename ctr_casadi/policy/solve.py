@@ -12,7 +12,7 @@ against ``model.reference_det_sign``, and from them the ``status`` (``numerics.s
 
 If that first solve fails or finds a loaded root on the unstable branch, a short-circuiting
 fallback solves the unloaded robot from the guess and follows the load with the adaptive ramp of
-``codegen.ramp``), then polishes at the full load; on the
+``policy.ramp``), then polishes at the full load; on the
 model's coarse twin first where it has one (``_load_ramp``). The unloaded
 solve of the fallback starts from the cold guess (zeros), not from z0. On a cold start (input
 ``cold_start`` nonzero: z0 is ignored) under a load number above ``cold_start_load_number``, the
@@ -146,7 +146,8 @@ def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, 
     """The start of the load ramp: fast_newton on the unloaded robot ``w_free`` from z0; if that
     does not converge (a robot near a snap of its own), the tube rotations ramped in from the
     untwisted robot (``_untwisted``, solved from z0) by the same ramp and polished at q
-    (short-circuit: only a failed unloaded solve pays). Returns (z, converged, rootfinder calls)."""
+    (short-circuit: only a failed unloaded solve pays). Returns (z, converged, rootfinder calls,
+    whether the rotation ramp ran)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
     z_free = solve(z0, q, w_free, p)
@@ -160,40 +161,41 @@ def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, 
     z_turned, turned, stages = ramp(z_easy, q_easy, q_s, w_s, w_s, p_s)
     z_polished = solve(z_turned, q_s, w_s, p_s)
     polished_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_polished, q_s, w_s, p_s)
-    rotated = [z_polished, ca.logic_and(ca.logic_and(easy_ok, turned), polished_ok), 3 + stages]
+    rotated = [z_polished, ca.logic_and(ca.logic_and(easy_ok, turned), polished_ok), 3 + stages, ca.MX(1)]
     names = (model.name + "_rotation_switch", model.name + "_rotation_ramp", model.name + "_rotation_skip")
-    switch = short_circuit(names, inputs, rotated, [inputs[0], ca.MX(1), ca.MX(1)], "free")
-    z_free, free_ok, solves = switch(free_ok, z0, q, w_free, p, z_free, ca.MX(1), ca.MX(1))
-    return z_free, free_ok, solves
+    switch = short_circuit(names, inputs, rotated, [inputs[0], ca.MX(1), ca.MX(1), ca.MX(0)], "free")
+    z_free, free_ok, solves, ran = switch(free_ok, z0, q, w_free, p, z_free, ca.MX(1), ca.MX(1), ca.MX(0))
+    return z_free, free_ok, solves, ran
 
 
 def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     """The unloaded robot's root (``_unloaded_root``), then the adaptive load ramp
-    (``codegen.ramp``) from it if it converged (short-circuit). Returns (z at the end of the ramp,
+    (``policy.ramp``) from it if it converged (short-circuit). Returns (z at the end of the ramp,
     reached: the unloaded solve converged and the ramp got to the full load, rootfinder calls:
-    the unloaded solves and the ramps' stage solves)."""
+    the unloaded solves and the ramps' stage solves, whether the rotation ramp ran)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
     corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
     ramp = ramp_function(model, settings, corrector, jacobian_and_residual)
     w_free = _unloaded(model, w)
-    z_free, free_ok, free_solves = _unloaded_root(model, settings, z0, q, w_free, p, ramp)
+    z_free, free_ok, free_solves, rotated = _unloaded_root(model, settings, z0, q, w_free, p, ramp)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
               ca.MX.sym("p", p.sparsity())]
     z_end, reached, solves = ramp(inputs[0], inputs[1], inputs[1], _unloaded(model, inputs[2]), inputs[2], inputs[3])
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
     switch = short_circuit(names, inputs, [z_end, reached, solves], [inputs[0], ca.MX(0), ca.MX(0)], "start")
     z_end, reached, solves = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0))
-    return z_end, ca.logic_and(free_ok, reached), free_solves + solves
+    return z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
     """``_ramped`` on the model itself, then fast_newton at the full load: ``_judged`` outputs,
-    BRANCH_CHANGED where the unloaded solve or the ramp failed, then the rootfinder calls."""
-    z_end, reached, solves = _ramped(model, settings, z0, q, w, p)
+    BRANCH_CHANGED where the unloaded solve or the ramp failed, then the rootfinder calls and
+    whether the rotation ramp ran."""
+    z_end, reached, solves, rotated = _ramped(model, settings, z0, q, w, p)
     judged = _judged(model, settings, rootfinder(model, settings)(z_end, q, w, p), q, w, p,
                      ramp_failed=ca.logic_not(reached))
-    return [*judged, solves + 1]
+    return [*judged, solves + 1, rotated]
 
 
 def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -202,11 +204,12 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     by fast_newton of at most ``corrector_max_iter`` iterations. The ramp on the model itself
     then runs only if the polish does not count: not CONVERGED (the det sign included), or
     farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root
-    (short-circuit). The last output counts the rootfinder calls of every ramp and polish that ran."""
+    (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
+    and whether a rotation ramp ran."""
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
-    z_coarse, coarse_reached, twin_solves = _ramped(twin, settings, z0, q, w, p)  # the same q, w, p layouts
+    z_coarse, coarse_reached, twin_solves, twin_rotated = _ramped(twin, settings, z0, q, w, p)  # same layouts
     polish = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
     polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached))
     moved = ca.norm_inf(polished[0] - z_coarse)
@@ -215,9 +218,9 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     inputs = solve_inputs(model.graph)
     names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
     switch = short_circuit(names, inputs, _ramp_on_model(model, settings, *inputs), polished, "twin",
-                           keep_extra=(ca.MX(0),))
-    *judged, model_solves = switch(counts, z0, q, w, p, *polished)
-    return [*judged, twin_solves + 1 + model_solves]
+                           keep_extra=(ca.MX(0), ca.MX(0)))
+    *judged, model_solves, model_rotated = switch(counts, z0, q, w, p, *polished)
+    return [*judged, twin_solves + 1 + model_solves, ca.fmax(twin_rotated, model_rotated)]
 
 
 def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p, cold) -> list:
@@ -245,8 +248,9 @@ def _newton_then_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p,
                             ca.logic_and(ca.logic_not(loaded), first[-1] == int(SolveStatus.UNSTABLE)))
     names = (model.name + "_fallback", model.name + "_load_continuation", model.name + "_keep")
     cold_guess = ca.DM.zeros(z0.sparsity())
-    ramp = _load_ramp(model, settings, cold_guess, *inputs[1:])
-    *rest, load_continuation, status, solves = _or_fallback(names, inputs, ramp, ca.MX(1), first, use_first,
+    *ramp, rotated = _load_ramp(model, settings, cold_guess, *inputs[1:])
+    # load_continuation: 1 the load ramp ran, 2 the rotation ramp before it too
+    *rest, load_continuation, status, solves = _or_fallback(names, inputs, ramp, 1 + rotated, first, use_first,
                                                             (z0, q, w, p))
     return [*rest, load_continuation, status, solves + ca.logic_not(skip_first)]
 

@@ -15,8 +15,8 @@ import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings, warm_step_function
-from ctr_casadi.codegen.solve import solve_functions
-from ctr_casadi.codegen.warm_step import warm_step_bound, warm_step_evaluations
+from ctr_casadi.policy.solve import solve_functions
+from ctr_casadi.policy.warm_step import warm_step_bound, warm_step_evaluations
 
 #: The walk's actuation [alpha | beta] at the snap (step 84 515 of the small model's walk).
 SNAP_Q = np.array([4.686344409746017, 0.19442543339663448, -0.4904037432282013,

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ctr_casadi.codegen.det_sign import UNROLLED_MAX, dense_inverse_function, det_sign, det_sign_function
+from ctr_casadi.policy.det_sign import UNROLLED_MAX, dense_inverse_function, det_sign, det_sign_function
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 9, UNROLLED_MAX, UNROLLED_MAX + 1, 40])

@@ -25,11 +25,10 @@ from ..description.robot import Actuation, Robot, validate_actuations
 from ..models.base import ShapeModel, add_derived_extras
 from ..models.solution import LazySolution, Solution
 from ..numerics.status import SolveStatus
-from .build import Build
 from .ctypes_api import CompiledFunction, Workspace
-from .settings import CodegenSettings
+from ..policy.settings import CodegenSettings
 from .stepper import WarmStepper
-from .vm_library import strategy_of
+from ..policy.vm_library import strategy_of
 
 #: Outputs of ``<name>_solve`` that are not model extras.
 _SOLVE_OUTPUTS = ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
@@ -78,9 +77,10 @@ class GeneratedModel:
         self._design.setflags(write=False)
 
     @classmethod
-    def from_build(cls, model: ShapeModel, build: Build, settings: CodegenSettings,
+    def from_build(cls, model: ShapeModel, build, settings: CodegenSettings,
                    function_names: dict) -> "GeneratedModel":
-        """The library of a published ``build`` (timings and size from its ``build.json``)."""
+        """The library of a published ``build`` (a ``codegen.build.Build``; timings and size from its
+        ``build.json``)."""
         return cls(model, build.name, build.directory, build.library, build.source, build.header,
                    build.controller_header, settings, rebuilt=build.rebuilt,
                    compile_time_s=build.info["compile_time_s"], generation_time_s=build.info["generation_time_s"],
@@ -143,7 +143,7 @@ class GeneratedModel:
         read).
 
         ``iterations`` counts the solve's rootfinder calls (fast_newton does not report its
-        Newton iterations). The generated fallback is the adaptive load ramp (``codegen.ramp``);
+        Newton iterations). The generated fallback is the adaptive load ramp (``policy.ramp``);
         ``status`` is the generated one (``stable`` from it, ``stability_margin`` nan: not
         computed in C); a failed solve comes back with ``converged=False`` and strategy "failed".
         """
@@ -154,7 +154,7 @@ class GeneratedModel:
         out = dict(zip(workspace.function.name_out, workspace.outputs))
         converged = bool(out["converged"][0] > 0.5)
         status = SolveStatus(int(out["status"][0]))
-        ramp = bool(out["load_continuation"][0] > 0.5)
+        continued = float(out["load_continuation"][0])
         # The state matrix's nonzeros, copied now and scattered into the matrix only when read.
         states, pattern = out["states"].copy(), workspace.function.sparsity_out[workspace.function.index_out("states")]
         extras = add_derived_extras({name: np.array(workspace.out(name)) for name in out if name not in _SOLVE_OUTPUTS})
@@ -163,7 +163,8 @@ class GeneratedModel:
             tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),
             converged=converged, status=status, residual_norm=float(out["residual_norm"][0]),
             iterations=int(out["solves"][0]), stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
-            unknowns=out["z"].copy(), strategy=strategy_of(ramp, converged), load_continuation=ramp, solve_time_s=elapsed,
+            unknowns=out["z"].copy(), strategy=strategy_of(continued, converged), load_continuation=continued > 0.5,
+            solve_time_s=elapsed,
             actuation=actuation, loads=loads, extras=extras)
 
     def solve_tip(self, q, w, guess=None) -> TipSolve:

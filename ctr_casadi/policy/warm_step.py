@@ -43,7 +43,7 @@ def warm_step_function(model: ShapeModel, settings: CodegenSettings | None = Non
        continuation: ``<name>_solve_tip`` with cold_start = 0), then the exact Jacobian at its
        result.
     3. if stage 2 did not converge: the cold solve, ``<name>_solve_tip`` with cold_start = 1
-       (under a large load the ramp from the unloaded robot, ``codegen.solve``), then the exact
+       (under a large load the ramp from the unloaded robot, ``policy.solve``), then the exact
        Jacobian at its result. A guess on a branch that ended (the robot snapped: a walk that
        twists the tubes against each other) or a carried failed z (NaN, garbage) sends the full
        solve from z0 astray; the cold solve finds the root a fresh start would. A converged
