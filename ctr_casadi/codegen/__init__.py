@@ -47,7 +47,8 @@ from dataclasses import fields, replace
 from ..models.base import ShapeModel
 from ..policy.batch_chain import BATCH_CHAIN_OUTPUTS, batch_chain_function
 from ..policy.settings import CodegenSettings
-from ..policy.solve import rootfinder, solve_functions
+from ..policy.pieces import rootfinder
+from ..policy.solve import solve_functions
 from ..policy.warm_step import WARM_STEP_OUTPUTS, warm_step_function
 from ..runtime.ctypes_api import CompiledFunction, Sparsity, Workspace
 from ..runtime.generated_model import GeneratedModel, TipSolve

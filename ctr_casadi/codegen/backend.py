@@ -238,7 +238,8 @@ class CompiledBackend:
         == the reference's and certified. The status follows the verdict: a CONVERGED root that is
         not stable becomes UNSTABLE (its ``reason`` names where the certificate failed), an
         UNSTABLE one (a warm step's carried matrix) that the exact test finds stable CONVERGED."""
-        if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE) or not solution.unknowns.size:
+        if solution.status not in (SolveStatus.CONVERGED, SolveStatus.UNSTABLE, SolveStatus.SNAPPED) or \
+                not solution.unknowns.size:
             return
         point = library.point(solution, robot)
         if point is None:
@@ -249,7 +250,7 @@ class CompiledBackend:
         if checked is not None:
             solution.certificate_margin, solution.certificate_failure = checked.margin, checked.failure
             solution.stable = solution.stable and not checked.refuted
-        if solution.status is SolveStatus.CONVERGED and not solution.stable:
+        if solution.status in (SolveStatus.CONVERGED, SolveStatus.SNAPPED) and not solution.stable:
             solution.status, solution.converged, solution.strategy = SolveStatus.UNSTABLE, False, "failed"
         elif solution.status is SolveStatus.UNSTABLE and solution.stable and solution.residual_norm <= \
                 library.settings.tolerance:

@@ -27,7 +27,7 @@ from ..layout.validity import REASONS, InvalidInput
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from ..policy.settings import CodegenSettings
-from ..policy.solve import output_names
+from ..policy.pieces import output_names
 from ..policy.warm_step import warm_step_bound
 
 _TEMPLATES = resources.files(__package__) / "templates"

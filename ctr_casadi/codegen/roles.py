@@ -16,7 +16,8 @@ from ..models.base import ShapeModel
 from ..models.certificate import field_basis, jacobi_expressions
 from ..policy.batch_chain import batch_chain_function
 from ..policy.settings import CodegenSettings
-from ..policy.solve import design_input, function_prefix, rootfinder, solve_functions
+from ..policy.pieces import design_input, function_prefix, rootfinder
+from ..policy.solve import solve_functions
 from ..policy.warm_step import warm_step_function
 
 #: Roles that are for Python callers only: controllers get no workspace for them in the header

@@ -86,6 +86,9 @@ class Solution:
     determinant of its free-end checks, <= 0 if it failed; nan if not computed."""
     certificate_failure: str = ""
     """Where and why the certificate failed (arc length in mm), empty if it passed or was not run."""
+    fold_load_fraction: float = float("nan")
+    """Where the load path folded, as a fraction of the load (status SNAPPED, ``SolverSettings(
+    after_fold="snap")``); nan otherwise."""
     load_continuation: bool | None = None
     """Whether the generated solve's answer came from its load ramp (the unloaded robot solved from
     zeros, then the load followed: the cold path, whatever the guess); None where not reported

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
-from ..description.validation import count, flag, number, positive, setting, validate_fields
+from ..description.validation import count, flag, number, one_of, positive, setting, validate_fields
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,12 @@ class SolverSettings:
     residual-only steps with it) and run fast_newton only if that misses the tolerance. Cheaper
     for warm starts; the result then agrees with the plain solve to the tolerance, not to
     rounding. 0 (default): fast_newton only."""
+    after_fold: str = setting("stop", one_of("stop", "snap"))
+    """What the load ramp does at a fold of the load path (its step cannot be made small enough to
+    stay on the branch): "stop" (default) reports BRANCH_CHANGED and picks nothing; "snap" kicks
+    the last root along the branch's tangent (the direction of the snap), solves just past the
+    fold for the nearest root on the stable det sign, follows the rest of the load from it and
+    reports SNAPPED with the fold's load fraction (``Solution.fold_load_fraction``)."""
     derivative_directions: int = setting(2, count(1))
     """``max_num_dir`` of the graph wrappers that get differentiated: forward derivatives are
     built for this many directions at once and called repeatedly. Measured on the Cosserat graph

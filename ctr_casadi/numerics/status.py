@@ -11,9 +11,12 @@ function (output ``status``, an integer-valued double), in place of a bare ``con
     4     BRANCH_CHANGED   the load ramp could not follow one branch to the full load (a stage kept
                            failing or flipped the det sign until the step or stage budget ran out)
     5     INVALID_INPUT    the inputs break a rule; which one is in ``invalid_input_bits``
+    6     SNAPPED          (only with ``SolverSettings(after_fold="snap")``) the load path has a fold
+                           at load fraction ``fold_load_fraction``: the root is the stable
+                           equilibrium the robot lands on past it, followed to the full load
 
 Priority when several apply: INVALID_INPUT (nothing is solved), then the final root test
-(CONVERGED / UNSTABLE need a root), then BRANCH_CHANGED, NON_FINITE, ITERATION_LIMIT.
+(CONVERGED / SNAPPED / UNSTABLE need a root), then BRANCH_CHANGED, NON_FINITE, ITERATION_LIMIT.
 ``converged`` is ``status == CONVERGED``.
 
 The numeric values are ABI: a controller compares against them (``<name>_controller.h`` has
@@ -36,6 +39,7 @@ class SolveStatus(enum.IntEnum):
     UNSTABLE = 3
     BRANCH_CHANGED = 4
     INVALID_INPUT = 5
+    SNAPPED = 6
 
     @property
     def reason(self) -> str:
@@ -55,33 +59,36 @@ _REASONS = {
     SolveStatus.BRANCH_CHANGED: "branch changed: the load ramp could not follow one branch to the full load "
                                 "(a fold, snap or fork on the load path)",
     SolveStatus.INVALID_INPUT: "invalid input: the inputs break a rule (see invalid_input_bits)",
+    SolveStatus.SNAPPED: "snapped: the load path has a fold (fold_load_fraction); the root is the stable "
+                         "equilibrium the robot lands on past it, followed to the full load",
 }
 
 
-def status_expression(valid_bits, finite, residual_ok, sign_ok, ramp_failed=0):
+def status_expression(valid_bits, finite, residual_ok, sign_ok, ramp_failed=0, snapped=0):
     """The status as a CasADi expression (MX or SX); every argument is 0/1 except ``valid_bits``
     (the validity bitmask, 0 = valid).
 
     finite: z and the residual are finite; residual_ok: max|r| <= tolerance; sign_ok: the det sign
     at the root equals the stable reference sign; ramp_failed: a load ramp ran and did not reach
-    the full load on the start branch.
+    the full load on the start branch; snapped: it met a fold and reached the full load from the
+    root it snapped to (a stable root is then SNAPPED, not CONVERGED).
     """
     S = SolveStatus
     root = ca.logic_and(ca.logic_and(finite, residual_ok), ca.logic_not(ramp_failed))
-    solved = ca.if_else(sign_ok, int(S.CONVERGED), int(S.UNSTABLE))
+    solved = ca.if_else(sign_ok, ca.if_else(snapped, int(S.SNAPPED), int(S.CONVERGED)), int(S.UNSTABLE))
     unsolved = ca.if_else(ramp_failed, int(S.BRANCH_CHANGED),
                           ca.if_else(finite, int(S.ITERATION_LIMIT), int(S.NON_FINITE)))
     return ca.if_else(valid_bits != 0, int(S.INVALID_INPUT), ca.if_else(root, solved, unsolved))
 
 
 def status_from_values(*, residual_ok: bool, finite: bool, sign_ok: bool = True, ramp_failed: bool = False,
-                       invalid_bits: int = 0) -> SolveStatus:
+                       invalid_bits: int = 0, snapped: bool = False) -> SolveStatus:
     """``status_expression`` for Python numbers (the same priority)."""
     S = SolveStatus
     if invalid_bits:
         return S.INVALID_INPUT
     if finite and residual_ok and not ramp_failed:
-        return S.CONVERGED if sign_ok else S.UNSTABLE
+        return (S.SNAPPED if snapped else S.CONVERGED) if sign_ok else S.UNSTABLE
     if ramp_failed:
         return S.BRANCH_CHANGED
     return S.ITERATION_LIMIT if finite else S.NON_FINITE

@@ -21,7 +21,7 @@ import casadi as ca
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from .settings import CodegenSettings
-from .solve import design_input, function_prefix, short_circuit, signature
+from .pieces import design_input, function_prefix, short_circuit, signature
 from .warm_step import warm_step_function
 
 #: Outputs of ``<name>_batch_chain``: the carry after the block, then one column per configuration.

@@ -25,19 +25,22 @@ from .solve import solve_functions
 
 #: Outputs of ``<name>_solve`` that are not model extras of a ``Solution``.
 _NOT_EXTRAS = ("z", "backbone", "residual_norm", "converged", "load_continuation", "status", "invalid_input_bits",
-               "solves")
+               "solves", "fold_load_fraction")
 
 
-def strategy_of(load_continuation: float, converged: bool) -> str:
-    """``Solution.strategy`` of a generated solve (VM or C) from its ``load_continuation`` output:
-    "fast-newton" (0: the direct solve answered), "fast-newton+load-continuation" (1: the load
-    ramp did), "fast-newton+rotation+load-continuation" (2: the tube rotations were ramped in
-    first), "failed" (not converged)."""
-    if not converged:
+def strategy_of(load_continuation: float, status: SolveStatus) -> str:
+    """``Solution.strategy`` of a generated solve (VM or C) from its ``load_continuation`` output
+    and status: "fast-newton" (0: the direct solve answered), "fast-newton+load-continuation" (1:
+    the load ramp did), "fast-newton+rotation+load-continuation" (2: the tube rotations were
+    ramped in first), with "+snap" when the ramp snapped past a fold (status SNAPPED); "failed"
+    (any other status than CONVERGED and SNAPPED)."""
+    if status not in (SolveStatus.CONVERGED, SolveStatus.SNAPPED):
         return "failed"
     if load_continuation > 1.5:
-        return "fast-newton+rotation+load-continuation"
-    return "fast-newton+load-continuation" if load_continuation > 0.5 else "fast-newton"
+        path = "fast-newton+rotation+load-continuation"
+    else:
+        path = "fast-newton+load-continuation" if load_continuation > 0.5 else "fast-newton"
+    return path + ("+snap" if status is SolveStatus.SNAPPED else "")
 
 
 class VMLibrary:
@@ -69,8 +72,9 @@ class VMLibrary:
         return model.solution_from_outputs(
             outputs, np.asarray(out["z"], dtype=float).ravel(), converged=converged, status=status,
             residual_norm=float(out["residual_norm"]), iterations=int(out["solves"]),
-            stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
-            strategy=strategy_of(continued, converged), load_continuation=continued > 0.5, solve_time_s=elapsed,
+            stable={SolveStatus.CONVERGED: True, SolveStatus.SNAPPED: True, SolveStatus.UNSTABLE: False}.get(status),
+            strategy=strategy_of(continued, status), load_continuation=continued > 0.5, solve_time_s=elapsed,
+            fold_load_fraction=float(out["fold_load_fraction"]),
             actuation=actuation, loads=loads)
 
     def point(self, solution, robot):

@@ -17,8 +17,8 @@ from ..models.base import ShapeModel
 from .settings import CodegenSettings
 from ..numerics.status import SolveStatus, status_expression
 from .det_sign import dense_inverse, det_sign
-from .solve import (_validated, design_input, evaluate_graph, function_prefix, rootfinder, short_circuit,
-                    signature, solve_functions)
+from .pieces import design_input, evaluate_graph, function_prefix, rootfinder, short_circuit, signature
+from .solve import _validated, solve_functions
 
 WARM_STEP_OUTPUTS = ("z", "tip_position", "tip_rotation", "jacobian", "residual_norm", "chord_steps", "stage",
                      "converged", "status", "invalid_input_bits")

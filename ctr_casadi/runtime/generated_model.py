@@ -32,7 +32,7 @@ from ..policy.vm_library import strategy_of
 
 #: Outputs of ``<name>_solve`` that are not model extras.
 _SOLVE_OUTPUTS = ("z", "tip_position", "tip_rotation", "backbone", "states", "residual_norm", "converged",
-                  "load_continuation", "status", "invalid_input_bits", "solves")
+                  "load_continuation", "status", "invalid_input_bits", "solves", "fold_load_fraction")
 
 
 class TipSolve(NamedTuple):
@@ -162,9 +162,10 @@ class GeneratedModel:
             lambda: pattern.dense(states), self.model.state_fields, model=self.model.name,
             tip_position=out["tip_position"].copy(), tip_rotation=np.array(workspace.out("tip_rotation")),
             converged=converged, status=status, residual_norm=float(out["residual_norm"][0]),
-            iterations=int(out["solves"][0]), stable={SolveStatus.CONVERGED: True, SolveStatus.UNSTABLE: False}.get(status),
-            unknowns=out["z"].copy(), strategy=strategy_of(continued, converged), load_continuation=continued > 0.5,
-            solve_time_s=elapsed,
+            iterations=int(out["solves"][0]),
+            stable={SolveStatus.CONVERGED: True, SolveStatus.SNAPPED: True, SolveStatus.UNSTABLE: False}.get(status),
+            unknowns=out["z"].copy(), strategy=strategy_of(continued, status), load_continuation=continued > 0.5,
+            fold_load_fraction=float(out["fold_load_fraction"][0]), solve_time_s=elapsed,
             actuation=actuation, loads=loads, extras=extras)
 
     def solve_tip(self, q, w, guess=None) -> TipSolve:

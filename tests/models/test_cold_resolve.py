@@ -8,7 +8,6 @@ solved twice."""
 import math
 
 import numpy as np
-import pytest
 
 import ctr_casadi as cc
 from ctr_casadi.codegen.backend import solve_without_cold_resolve, using

@@ -11,7 +11,7 @@ from ctr_casadi.numerics.status import SolveStatus, status_expression, status_fr
 def test_codes_are_the_abi_values():
     assert {s.name: int(s) for s in SolveStatus} == {
         "CONVERGED": 0, "ITERATION_LIMIT": 1, "NON_FINITE": 2, "UNSTABLE": 3, "BRANCH_CHANGED": 4,
-        "INVALID_INPUT": 5}
+        "INVALID_INPUT": 5, "SNAPPED": 6}
 
 
 def test_every_status_has_a_one_line_reason():

@@ -11,7 +11,7 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.cli import main
 from ctr_casadi.codegen.backend import using, vm_library
-from ctr_casadi.policy.solve import _unloaded
+from ctr_casadi.policy.pieces import _unloaded
 
 from ..conftest import COLD_HEAVY_ACTUATIONS
 
@@ -194,3 +194,64 @@ def test_a_failed_unloaded_solve_ramps_the_rotations_in_from_the_untwisted_robot
     slow = cc.follow_path(model, turns, progress=False)
     assert slow.converged and not any(step.snap for step in slow.steps)
     np.testing.assert_allclose(solution.tip_position, slow.steps[-1].solution.tip_position, rtol=0, atol=1e-12)
+
+
+def _scaled(loads, t):
+    """``loads`` with every force multiplied by t."""
+    def times(v):
+        return None if v is None else tuple(t * np.asarray(v))
+    return cc.Loads(tip_forces={i: times(f) for i, f in loads.tip_forces.items()},
+                    distributed_force=times(loads.distributed_force), gravity=times(loads.gravity))
+
+
+@pytest.mark.parametrize("robot_name, index", [("table5", 1507), ("table5", 1956)])
+def test_after_fold_snap_lands_where_a_slow_load_path_lands(robot_name, index):
+    """Two of the cold-start study's fold cases (BRANCH_CHANGED there, the default here too):
+    with ``after_fold="snap"`` the solve kicks the last root before the fold along the branch's
+    tangent, lands on a stable root just past it and follows the rest of the load: SNAPPED,
+    certified, with the fold's load fraction. The reference: the load applied in 400 equal
+    increments, each a direct Newton solve from the previous root; it jumps at the fold and
+    ends on the same root (0 of 12 study fold cases land elsewhere; see docs/solving.md)."""
+    from studies.cold_starts.configurations import configurations, study_robots
+
+    robot = study_robots()[robot_name]
+    actuation, _, loads = configurations(robot, 5000, 0)[index]
+    default = cc.PCSModel(robot.robot, point_force_slots=0)
+    snap = cc.PCSModel(robot.robot, point_force_slots=0, settings=cc.SolverSettings(after_fold="snap"))
+    direct = cc.PCSModel(robot.robot, point_force_slots=0, settings=cc.SolverSettings(continuation=False))
+    assert default.solve(actuation, loads).status is cc.SolveStatus.BRANCH_CHANGED
+    snapped = snap.solve(actuation, loads)
+    assert snapped.status is cc.SolveStatus.SNAPPED and not snapped.converged
+    assert snapped.stable and snapped.certificate_margin > 0 and snapped.strategy.endswith("+snap")
+    z, jump = direct.solve(actuation, _scaled(loads, 0.0)).unknowns, None
+    for k in range(1, 401):
+        step = direct.solve(actuation, _scaled(loads, k / 400), guess=z)
+        assert step.converged
+        if jump is None and np.max(np.abs(step.unknowns - z)) > 0.2 * (1 + np.max(np.abs(z))):
+            jump = k / 400
+        z = step.unknowns
+    assert jump is not None and abs(snapped.fold_load_fraction - jump) <= 0.005
+    np.testing.assert_allclose(snapped.tip_position, step.tip_position, rtol=0, atol=1e-9)
+
+
+def test_after_fold_is_checked():
+    with pytest.raises(ValueError, match="after_fold must be one of"):
+        cc.SolverSettings(after_fold="jump")
+
+
+def test_the_snap_is_the_same_in_c(compiled):
+    """The generated C of a snapping model reports status SNAPPED (code 6 in the controller header)
+    with the VM's fold fraction and root."""
+    from studies.cold_starts.configurations import configurations, study_robots
+
+    robot = study_robots()["table5"]
+    actuation, _, loads = configurations(robot, 5000, 0)[1956]
+    snap = cc.PCSModel(robot.robot, point_force_slots=0, settings=cc.SolverSettings(after_fold="snap"))
+    c = snap.solve(actuation, loads)
+    with using("vm"):
+        vm = snap.solve(actuation, loads)
+    assert c.status is vm.status is cc.SolveStatus.SNAPPED and c.strategy == vm.strategy
+    assert c.fold_load_fraction == pytest.approx(vm.fold_load_fraction, abs=1e-12)
+    np.testing.assert_allclose(c.tip_position, vm.tip_position, rtol=0, atol=1e-12)
+    header = cc.codegen.backend.compiled_library(snap).controller_header.read_text()
+    assert "STATUS_SNAPPED 6" in header

@@ -1,0 +1,147 @@
+"""The solve's fallback from the unloaded robot: its root (solved from zeros; where that fails, the
+tube rotations ramped in from the untwisted robot), the load ramp from it (``ramp``), on the
+model's coarse twin first with the polish on the model, and, with ``after_fold="snap"``, the
+snap past a fold of the load path. Each stage is a short-circuiting conditional: only a solve
+that needs it pays for it.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from ..models.base import ShapeModel
+from ..numerics.status import SolveStatus
+from .pieces import _judged, _snapped, _unloaded, rootfinder, short_circuit, solve_inputs
+from .ramp import ramp_function, root_test
+from .settings import CodegenSettings
+
+
+def _untwisted(model: ShapeModel, q):
+    """q with every alpha set to alpha_1 (no relative rotation: the easy start of the rotation ramp)."""
+    n = model.n_tubes
+    return ca.vertcat(ca.repmat(q[0], n, 1), q[n:])
+
+
+def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, p, ramp: ca.Function):
+    """The start of the load ramp: fast_newton on the unloaded robot ``w_free`` from z0; if that
+    does not converge (a robot near a snap of its own), the tube rotations ramped in from the
+    untwisted robot (``_untwisted``, solved from z0) by the same ramp and polished at q
+    (short-circuit: only a failed unloaded solve pays). Returns (z, converged, rootfinder calls,
+    whether the rotation ramp ran)."""
+    solve = rootfinder(model, settings)
+    jacobian_and_residual = solve.get_function("jac_g_x")
+    z_free = solve(z0, q, w_free, p)
+    free_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
+    inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w_free.sparsity()),
+              ca.MX.sym("p", p.sparsity())]
+    z_s, q_s, w_s, p_s = inputs
+    q_easy = _untwisted(model, q_s)
+    z_easy = solve(z_s, q_easy, w_s, p_s)
+    easy_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_easy, q_easy, w_s, p_s)
+    z_turned, turned, stages, _, _ = ramp(z_easy, q_easy, q_s, w_s, w_s, p_s)
+    z_polished = solve(z_turned, q_s, w_s, p_s)
+    polished_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_polished, q_s, w_s, p_s)
+    rotated = [z_polished, ca.logic_and(ca.logic_and(easy_ok, turned), polished_ok), 3 + stages, ca.MX(1)]
+    names = (model.name + "_rotation_switch", model.name + "_rotation_ramp", model.name + "_rotation_skip")
+    switch = short_circuit(names, inputs, rotated, [inputs[0], ca.MX(1), ca.MX(1), ca.MX(0)], "free")
+    z_free, free_ok, solves, ran = switch(free_ok, z0, q, w_free, p, z_free, ca.MX(1), ca.MX(1), ca.MX(0))
+    return z_free, free_ok, solves, ran
+
+
+#: The kicks of the snap (``SolverSettings.after_fold="snap"``): the last root before the fold is
+#: moved by these multiples of (1 + max|z|) along the branch's unit tangent before Newton looks
+#: for the root the robot lands on; the first that converges on the stable det sign counts.
+SNAP_KICKS = (0.02, 0.1, 0.3, 1.0)
+
+
+def _snap(model: ShapeModel, settings: CodegenSettings, ramp: ca.Function, z_fold, t_fold, tangent, q, w0, w1, p):
+    """Past a fold of the load ramp from w0 to w1 (its last root ``z_fold`` at ``t_fold``, the
+    branch's ``tangent`` there): the load just past the fold (t_fold + ``min_continuation_step``),
+    Newton from ``z_fold`` kicked along the unit tangent by ``SNAP_KICKS`` until one lands on a root
+    with the reference det sign, then the ramp from there to w1. Returns (z at the end, reached,
+    rootfinder calls): reached only if a kick landed and the second ramp got to w1."""
+    solve = rootfinder(model, settings)
+    test = solve.get_function("jac_g_x")
+    t_snap = ca.fmin(1, t_fold + settings.min_continuation_step)
+    w_snap = w0 + t_snap * (w1 - w0)
+    direction = tangent / ca.fmax(ca.norm_inf(tangent), 1e-300)
+    scale = 1 + ca.norm_inf(z_fold)
+    landed, z_land, calls = ca.MX(0), z_fold, ca.MX(0)
+    for kick in SNAP_KICKS:  # unrolled: 4 candidates, each its own short rootfinder call
+        z_try = solve(z_fold + kick * scale * direction, q, w_snap, p)
+        ok, sign, _ = root_test(test, settings.tolerance, z_try, q, w_snap, p)
+        good = ca.logic_and(ca.logic_not(landed), ca.logic_and(ok, sign == model.reference_det_sign))
+        z_land, landed, calls = ca.if_else(good, z_try, z_land), ca.logic_or(landed, good), calls + 1
+    z_end, reached, stages, _, _ = ramp(z_land, q, q, w_snap, w1, p)
+    return ca.if_else(landed, z_end, z_fold), ca.logic_and(landed, reached), calls + ca.if_else(landed, stages, 0)
+
+
+def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
+    """The unloaded robot's root (``_unloaded_root``), then the adaptive load ramp
+    (``codegen.ramp``) from it if it converged (short-circuit); with ``after_fold="snap"``, a ramp
+    that meets a fold goes on by ``_snap`` (short-circuit). Returns (z at the end of the ramp,
+    reached: the unloaded solve converged and the ramp got to the full load, rootfinder calls:
+    the unloaded solves and the ramps' stage solves, whether the rotation ramp ran, the fold's
+    load fraction: nan without a snap)."""
+    solve = rootfinder(model, settings)
+    jacobian_and_residual = solve.get_function("jac_g_x")
+    corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
+    ramp = ramp_function(model, settings, corrector, jacobian_and_residual)
+    w_free = _unloaded(model, w)
+    z_free, free_ok, free_solves, rotated = _unloaded_root(model, settings, z0, q, w_free, p, ramp)
+    inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
+              ca.MX.sym("p", p.sparsity())]
+    z_s, q_s, w_s, p_s = inputs
+    z_end, reached, solves, t_end, tangent = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
+    outputs = [z_end, reached, solves, ca.MX(float("nan"))]
+    if settings.after_fold == "snap":  # only a ramp that fell short pays for the snap
+        fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
+                ca.MX.sym("solves")]
+        snapped = _snap(model, settings, ramp, fold[0], fold[1], fold[2], q_s, _unloaded(model, w_s), w_s, p_s)
+        names = (model.name + "_snap_switch", model.name + "_snap_run", model.name + "_snap_skip")
+        switch = short_circuit(names, [*inputs, *fold], [snapped[0], snapped[1], fold[3] + snapped[2], fold[1]],
+                               outputs, "ramped")
+        outputs = list(switch(reached, *inputs, z_end, t_end, tangent, solves, *outputs))
+    names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
+    switch = short_circuit(names, inputs, outputs, [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan"))], "start")
+    z_end, reached, solves, fold = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0),
+                                          ca.MX(float("nan")))
+    return z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold
+
+
+def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+    """``_ramped`` on the model itself, then fast_newton at the full load: ``_judged`` outputs,
+    BRANCH_CHANGED where the unloaded solve or the ramp failed (SNAPPED where it snapped), then
+    the rootfinder calls, whether the rotation ramp ran and the fold's load fraction."""
+    z_end, reached, solves, rotated, fold = _ramped(model, settings, z0, q, w, p)
+    judged = _judged(model, settings, rootfinder(model, settings)(z_end, q, w, p), q, w, p,
+                     ramp_failed=ca.logic_not(reached), snapped=_snapped(fold))
+    return [*judged, solves + 1, rotated, fold]
+
+
+def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
+    """The fallback: ``_ramp_on_model``, or, with a coarse twin (``ShapeModel.continuation_model``,
+    ``settings.coarse_continuation``), ``_ramped`` on the twin and its root polished on the model
+    by fast_newton of at most ``corrector_max_iter`` iterations. The ramp on the model itself
+    then runs only if the polish does not count: not CONVERGED (the det sign included), or
+    farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root
+    (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
+    and whether a rotation ramp ran."""
+    twin = model.continuation_model if settings.coarse_continuation else None
+    if twin is None:
+        return _ramp_on_model(model, settings, z0, q, w, p)
+    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold = _ramped(twin, settings, z0, q, w, p)
+    polish = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
+    polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
+                       snapped=_snapped(twin_fold))
+    moved = ca.norm_inf(polished[0] - z_coarse)
+    status = polished[-1]
+    counts = ca.logic_and(ca.logic_or(status == int(SolveStatus.CONVERGED), status == int(SolveStatus.SNAPPED)),
+                          moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_coarse)))
+    inputs = solve_inputs(model.graph)
+    names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
+    *on_model, model_solves, model_rotated, model_fold = _ramp_on_model(model, settings, *inputs)
+    switch = short_circuit(names, inputs, [*on_model, model_fold, model_solves, model_rotated], [*polished, twin_fold],
+                           "twin", keep_extra=(ca.MX(0), ca.MX(0)))
+    *judged, fold, model_solves, model_rotated = switch(counts, z0, q, w, p, *polished, twin_fold)
+    return [*judged, twin_solves + 1 + model_solves, ca.fmax(twin_rotated, model_rotated), fold]
