@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..codegen import CodegenSettings, GeneratedModel, solve_functions
-from ..codegen.backend import compiled_library
+from ..codegen.backend import codegen_settings, compiled_library
 from ..policy.solve import solve_settings
 from ..description.loads import Loads
 from ..description.robot import Actuation, validate_actuations
@@ -234,7 +234,8 @@ def solve_batch(model, actuations, loads=None, guesses=None, threads: int = 2,
     timings = {"validation_s": time.perf_counter() - start}
     start = time.perf_counter()
     if isinstance(model, ShapeModel):
-        out, method = map_solve(model, Q, W, G, threads, settings), "map"
+        # the model's own policy (model.settings) unless the caller's settings say otherwise
+        out, method = map_solve(model, Q, W, G, threads, codegen_settings(model) if settings is None else settings), "map"
     elif G is not None or shape_model.n_unknowns == 0:
         out, method = result_arrays(len(Q), shape_model.n_unknowns), "guesses"
         tip_solves(model, np.arange(len(Q)), Q, W, G, out, threads)

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import ctr_casadi as cc
+from ctr_casadi.codegen.backend import using
 
 STEPS = 4
 
@@ -101,3 +102,13 @@ def test_batch_rows_carry_the_status(model, path, table3_loads):
     result = cc.solve_batch(model, actuations[:2], table3_loads)
     assert result.status.dtype.kind == "i" and (result.status == int(cc.SolveStatus.CONVERGED)).all()
     assert (result.invalid_input_bits == 0).all() and result.converged.all()
+
+
+def test_a_vm_batch_follows_the_models_own_settings(table2, table3_loads):
+    """A plain model's batch in the VM solves by ``model.settings``: one Newton iteration and no
+    ramp cannot reach the Table 3 shapes, which the default policy does."""
+    actuations = [cc.Actuation((0.0, 0.4, 0.8), (0.12, 0.07, 0.06)), cc.Actuation((0.3, 0.1, -0.5), (0.11, 0.07, 0.05))]
+    impatient = cc.PCSModel(table2, settings=cc.SolverSettings(max_iter=1, continuation=False))
+    with using("vm"):
+        assert not cc.solve_batch(impatient, actuations, table3_loads).converged.any()
+        assert cc.solve_batch(cc.PCSModel(table2), actuations, table3_loads).converged.all()
