@@ -61,7 +61,7 @@ from ..numerics.status import SolveStatus
 from .announce import announce_build
 from .functions import BACKENDS, FunctionBuildSettings, _folder, _vm_fallback
 from ..runtime.generated_model import GeneratedModel
-from ..runtime.served_library import ModelLibrary
+from ..runtime.served_library import STRATEGIES, ModelLibrary
 from ..policy.settings import CodegenSettings, find_compiler
 from ..policy.vm_library import VMLibrary
 
@@ -209,6 +209,8 @@ class CompiledBackend:
         library = self.library(model)
         if library is None:
             return None
+        if robot is not None and isinstance(library, ModelLibrary) and library.generated.specialized:
+            library = vm_library(model)  # a library that embeds its robot cannot take another: the VM can
         warm = guess is not None and robot is None and library.warm
         solution = self._solve_judged(model, library, actuation, loads, guess, robot, warm)
         # A guess never buys an unstable root (models.cold_resolve): solved again on the cold path,
@@ -225,6 +227,8 @@ class CompiledBackend:
             solution = library.warm_solve(actuation, loads, guess)  # a converged one judged by the step
             if solution.status is SolveStatus.UNSTABLE:
                 self._judge(model, library, solution, robot)
+                if solution.converged:  # the exact test found the carried matrix's verdict wrong
+                    solution.strategy = STRATEGIES[library.local.stage]
             return solution
         solution = library.solve(actuation, loads, guess, robot)
         if solution is not None:
@@ -281,13 +285,20 @@ class CompiledBackend:
         return library.generated.tip_jacobians(solution, robot)
 
 
+#: Held while a model's ``VMLibrary`` is made: threads sharing a model share one (and its lock).
+_VM_LIBRARY_LOCK = threading.Lock()
+
+
 def vm_library(model: ShapeModel) -> VMLibrary:
     """The model's ``VMLibrary`` under its settings as they are now (``codegen_settings``; a
     new one when they changed)."""
     settings = codegen_settings(model)
     served = model.__dict__.get("_vm_library")
     if served is None or served.settings != settings:
-        served = model.__dict__["_vm_library"] = VMLibrary(model, settings)
+        with _VM_LIBRARY_LOCK:
+            served = model.__dict__.get("_vm_library")
+            if served is None or served.settings != settings:
+                served = model.__dict__["_vm_library"] = VMLibrary(model, settings)
     return served
 
 

@@ -38,7 +38,7 @@ def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, 
     q_easy = _untwisted(model, q_s)
     z_easy = solve(z_s, q_easy, w_s, p_s)
     easy_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_easy, q_easy, w_s, p_s)
-    z_turned, turned, stages, _, _ = ramp(z_easy, q_easy, q_s, w_s, w_s, p_s)
+    z_turned, turned, stages, *_ = ramp(z_easy, q_easy, q_s, w_s, w_s, p_s)
     z_polished = solve(z_turned, q_s, w_s, p_s)
     polished_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_polished, q_s, w_s, p_s)
     rotated = [z_polished, ca.logic_and(ca.logic_and(easy_ok, turned), polished_ok), 3 + stages, ca.MX(1)]
@@ -72,7 +72,7 @@ def _snap(model: ShapeModel, settings: CodegenSettings, ramp: ca.Function, z_fol
         ok, sign, _ = root_test(test, settings.tolerance, z_try, q, w_snap, p)
         good = ca.logic_and(ca.logic_not(landed), ca.logic_and(ok, sign == model.reference_det_sign))
         z_land, landed, calls = ca.if_else(good, z_try, z_land), ca.logic_or(landed, good), calls + 1
-    z_end, reached, stages, _, _ = ramp(z_land, q, q, w_snap, w1, p)
+    z_end, reached, stages, *_ = ramp(z_land, q, q, w_snap, w1, p)
     return ca.if_else(landed, z_end, z_fold), ca.logic_and(landed, reached), calls + ca.if_else(landed, stages, 0)
 
 
@@ -92,16 +92,17 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
-    z_end, reached, solves, t_end, tangent = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
+    z_end, reached, solves, t_end, tangent, folded = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
     outputs = [z_end, reached, solves, ca.MX(float("nan"))]
-    if settings.after_fold == "snap":  # only a ramp that fell short pays for the snap
+    if settings.after_fold == "snap":  # only a ramp stopped by a fold (not by its stage budget) snaps
         fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
                 ca.MX.sym("solves")]
         snapped = _snap(model, settings, ramp, fold[0], fold[1], fold[2], q_s, _unloaded(model, w_s), w_s, p_s)
         names = (model.name + "_snap_switch", model.name + "_snap_run", model.name + "_snap_skip")
-        switch = short_circuit(names, [*inputs, *fold], [snapped[0], snapped[1], fold[3] + snapped[2], fold[1]],
-                               outputs, "ramped")
-        outputs = list(switch(reached, *inputs, z_end, t_end, tangent, solves, *outputs))
+        # the fold's load fraction only where the snap landed and reached the full load
+        run = [snapped[0], snapped[1], fold[3] + snapped[2], ca.if_else(snapped[1], fold[1], float("nan"))]
+        switch = short_circuit(names, [*inputs, *fold], run, outputs, "ramped")
+        outputs = list(switch(ca.logic_not(folded), *inputs, z_end, t_end, tangent, solves, *outputs))
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
     switch = short_circuit(names, inputs, outputs, [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan"))], "start")
     z_end, reached, solves, fold = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0),

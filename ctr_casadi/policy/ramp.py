@@ -9,7 +9,7 @@ that cannot be made small enough to stay on the branch means a fold of the load 
 snaps) or a fork at a symmetric actuation, where the branch followed turns unstable and which of
 its two mirror images the robot takes is not decided by the model, so no side is picked.
 
-``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves, t, tangent)`` moves the problem from (q0, w0)
+``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves, t, tangent, failed)`` moves the problem from (q0, w0)
 (solved by z_start) to (q1, w1): the load ramp (q0 = q1: the load from the unloaded robot) and the
 rotation ramp (w0 = w1: the tube rotations from the untwisted robot, ``policy.solve``). It carries
 
@@ -135,8 +135,10 @@ def _attempt(model: ShapeModel, settings: CodegenSettings, corrector: ca.Functio
 
 def ramp_function(model: ShapeModel, settings: CodegenSettings, corrector: ca.Function,
                   jacobian_and_residual: ca.Function) -> ca.Function:
-    """``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves, t, tangent)`` (module docstring:
-    the last accepted root, whether it is at t = 1, the stage solves, its t and its tangent);
+    """``ramp(z_start, q0, q1, w0, w1, p) -> (z, reached, solves, t, tangent, failed)`` (module
+    docstring: the last accepted root, whether it is at t = 1, the stage solves, its t and its
+    tangent, and whether the step fell below ``min_continuation_step``: a fold or fork, not an
+    exhausted stage budget);
     ``corrector`` is fast_newton with ``corrector_max_iter`` iterations, ``jacobian_and_residual``
     (z, q, w, p) -> (dr/dz, r)."""
     cache = model.__dict__.setdefault("_codegen_ramps", {})
@@ -163,6 +165,6 @@ def ramp_function(model: ShapeModel, settings: CodegenSettings, corrector: ca.Fu
     at = _slices(n_z)
     cache[key] = ca.Function(model.name + "_ramp", [z_start, q0, q1, w0, w1, p],
                              [final[at["z"]], final[at["done"]], final[at["solves"]], final[at["t"]],
-                              final[at["tangent"]]],
-                             ["z_start", "q0", "q1", "w0", "w1", "p"], ["z", "reached", "solves", "t", "tangent"])
+                              final[at["tangent"]], final[at["failed"]]],
+                             ["z_start", "q0", "q1", "w0", "w1", "p"], ["z", "reached", "solves", "t", "tangent", "failed"])
     return cache[key]

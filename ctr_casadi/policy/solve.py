@@ -86,7 +86,8 @@ def _or_fallback(names, inputs, fallback: list, fallback_flag, first: list, use_
 
 def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p, cold) -> list:
     """Chord Newton first (one Jacobian at the guess, then residual-only steps with it); if that
-    misses the tolerance or the stable branch, ``_newton_then_ramp`` from z0 (short-circuit)."""
+    misses the tolerance or the stable branch, or on a cold start (whose rule is the direct
+    solve's), ``_newton_then_ramp`` from z0 (short-circuit)."""
     residual_nd = model.graph_with_directions(settings.derivative_directions, residual_only=True)
     inputs = solve_inputs(model.graph)
     newton = ca.Function(model.name + "_newton_path", [*inputs, cold],
@@ -99,7 +100,9 @@ def _chord_then_newton(model: ShapeModel, settings: CodegenSettings, z0, q, w, p
     chord = _judged(model, settings, z, q, w, p)
     names = (model.name + "_chord_switch", model.name + "_chord_fallback", model.name + "_chord_keep")
     *fallback, load_continuation, status, solves, fold = newton(*inputs, cold)
-    return _or_fallback(names, [*inputs, cold], [*fallback, status, solves, fold], load_continuation, chord, chord[-2],
+    # the chord is a warm start's shortcut: a cold start keeps the cold-start rule (no direct root from zero)
+    use_chord = ca.logic_and(chord[-2], cold == 0)
+    return _or_fallback(names, [*inputs, cold], [*fallback, status, solves, fold], load_continuation, chord, use_chord,
                         (z0, q, w, p, cold))
 
 

@@ -119,23 +119,25 @@ class ModelLibrary:
         (z, tip_position, tip_rotation, _), (_, stage, norm, chord, status) = stepper.outputs(stepper.run(q, w))
         status, last = _STATUS_BY_VALUE[int(status[0])], int(stage[0])
         # whether the step's answer is the cold solve's (stage 3, policy.warm_step): read by the backend
-        self.local.cold_ran = last == 3
+        self.local.cold_ran, self.local.stage = last == 3, last
         if status is SolveStatus.INVALID_INPUT:
             self.local.latest = None
             self.inputs.reject(actuation, loads)
         converged, checked = status is SolveStatus.CONVERGED, None
-        if converged and z.size and (not chained or stage[0] > 0):
+        root = status in (SolveStatus.CONVERGED, SolveStatus.SNAPPED)  # a stable root (SNAPPED: past a fold)
+        if root and z.size and (not chained or stage[0] > 0):
             checked = self.certificate(z, q, w, self.generated.design_vector)
             if checked is not None and checked.refuted:
-                status, converged = SolveStatus.UNSTABLE, False
+                status, converged, root = SolveStatus.UNSTABLE, False, False
         elapsed = time.perf_counter() - start
         self.local.latest = z if converged else None  # the stepper's buffer: what it starts from
         point = _WarmPoint(self, z.copy(), q, w)
-        judged = converged and z.size
+        judged = root and z.size
         values = {
             "tip_position": tip_position.copy(), "tip_rotation": tip_rotation.copy(), "converged": converged,
             "status": status, "residual_norm": float(norm[0]), "iterations": int(chord[0]), "unknowns": point.z,
-            "strategy": STRATEGIES[int(stage[0])] if converged else "failed", "solve_time_s": elapsed,
+            "strategy": (STRATEGIES[last] + ("+snap" if status is SolveStatus.SNAPPED else "")) if root else "failed",
+            "solve_time_s": elapsed,
             "actuation": actuation, "loads": loads, "stable": True if judged else None}
         if checked is not None:
             values.update(certificate_margin=checked.margin, certificate_failure=checked.failure,

@@ -7,6 +7,7 @@ per segment) is compiled once, in the session's build folder (the same library a
 tests/runtime/test_generated_model.py builds).
 """
 
+import dataclasses
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 
@@ -251,3 +252,17 @@ def test_build_announces_itself_once(tmp_path, capsys, model):
     line = capsys.readouterr().err
     assert line.count("\n") == 1 and "building the C library of this cosserat model in" in line
     assert str(heard[0]) in line and "CTR_CASADI_BACKEND=vm" in line
+
+
+def test_a_specialized_library_solves_another_robot_in_the_vm(compiled, table2):
+    """A library that embeds its robot's design cannot take another: that solve runs the same
+    policy in the VM (review finding: it raised "no backend serves ...")."""
+    model = cc.CosseratModel(table2, steps_per_segment=4)
+    backend.use_library(model, cc.codegen.generate(model, specialize=True))
+    tubes = list(table2.tubes)
+    tubes[0] = dataclasses.replace(tubes[0], precurvature=1.1 * tubes[0].precurvature)
+    other = cc.Robot(tuple(tubes))
+    solution = model.solve(path(1)[0], LOADS, robot=other)
+    reference = vm_solution(cc.CosseratModel(other, steps_per_segment=4), path(1)[0], LOADS)
+    assert solution.converged and not isinstance(solution, LazySolution)
+    np.testing.assert_allclose(solution.tip_position, reference.tip_position, rtol=0, atol=1e-12)

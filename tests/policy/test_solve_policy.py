@@ -255,3 +255,16 @@ def test_the_snap_is_the_same_in_c(compiled):
     np.testing.assert_allclose(c.tip_position, vm.tip_position, rtol=0, atol=1e-12)
     header = cc.codegen.backend.compiled_library(snap).controller_header.read_text()
     assert "STATUS_SNAPPED 6" in header
+
+
+def test_a_ramp_out_of_stage_budget_is_no_fold(table2, table3_loads, demo_actuation):
+    """Only a ramp whose step fell below ``min_continuation_step`` met a fold: one that ran out of
+    stage solves on a smooth branch stays BRANCH_CHANGED under ``after_fold="snap"``, with no fold
+    fraction (review finding: it was reported SNAPPED at t = 0.5)."""
+    actuation = cc.Actuation((0.0, 0.4, 0.8), (0.12, 0.07, 0.06))
+    short = cc.PCSModel(table2, point_force_slots=0, settings=cc.SolverSettings(
+        after_fold="snap", max_continuation_solves=2, continuation_steps=1))
+    solution = short.solve(actuation, table3_loads)
+    assert solution.status is cc.SolveStatus.BRANCH_CHANGED and np.isnan(solution.fold_load_fraction)
+    enough = cc.PCSModel(table2, point_force_slots=0, settings=cc.SolverSettings(after_fold="snap"))
+    assert enough.solve(actuation, table3_loads).status is cc.SolveStatus.CONVERGED
