@@ -3,8 +3,8 @@
 The mapped ``step`` kernel (``kernels``) runs on every row until each row's max-abs residual is
 within the tolerance, starting from the rows' unknowns of the previous evaluation (warm starts:
 between two iterations of the fit the parameters move a little, so two or three steps do). A row
-that does not converge that way is solved on its own by ``model.solve`` (Newton with load and
-rotation continuation, in CasADi's VM) at the robot of those parameters; if that fails too, the
+that does not converge that way is solved on its own by ``model.solve`` (the solve policy with
+its load and rotation ramps, in CasADi's VM) at the robot of those parameters; if that fails too, the
 evaluation reports the row as failed and the caller treats the parameters as out of reach.
 """
 

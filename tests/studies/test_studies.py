@@ -149,3 +149,15 @@ def test_fig13_14_tip_weight(tmp_path):
     # unloaded at q_aI (both alpha = 0: planar, exact arcs) the PCS tip matches Cosserat's
     assert by[(0.0, "PCS order 2, N=5")] < 1e-3
     assert by[(15.0, "PCS order 2, N=5")] > by[(0.0, "PCS order 2, N=5")]
+
+
+def test_default_model(tmp_path):
+    from studies.default_model import run
+
+    out, summary = _run(run, tmp_path)
+    assert (out / "default_model.md").exists() and (out / "errors.csv").exists()
+    table = {(row["order"], row["pieces"]): row for row in summary["table"]}
+    assert all(row["converged"] == row["configurations"] == 4 for row in table.values())
+    # the error falls with the pieces (order 2: 5 against 2) and is a tip distance, > 0
+    assert 0 < table[(2, 5)]["mean_je_percent"] < table[(2, 2)]["mean_je_percent"]
+    assert all(row["max_je_percent"] >= row["mean_je_percent"] > 0 for row in table.values())
