@@ -51,6 +51,8 @@ MODEL_CASES = {
     "PCS o1, 10 pcs": lambda r: PCSModel(r, pieces_per_section=10, order=1),
     "PCS o2, 5 pcs": lambda r: PCSModel(r, pieces_per_section=5, order=2),
     "PCS o2, 10 pcs": lambda r: PCSModel(r, pieces_per_section=10, order=2),
+    # studies/default_model: the one model under 0.01 % mean J_e at the default's cost
+    "PCS o4, 3 pcs": lambda r: PCSModel(r, pieces_per_section=3, order=4),
     # The controller case: Table 3 has tip forces only, so no point-force slots (the default 2
     # slots add 2 zero-length segments, i.e. 10 of 40 pieces at 5 pieces per section).
     "PCS o2, 5 pcs, 0 slots": lambda r: PCSModel(r, pieces_per_section=5, order=2, point_force_slots=0),

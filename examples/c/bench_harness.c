@@ -6,8 +6,9 @@
  * INPUT.bin: doubles; the first is the number of records S, then S records, each the
  * concatenation of all inputs of FUNCTION (nonzeros, CasADi order). MODE:
  *   cold  every call uses its record as given;
- *   warm  calls run in record order and each call's last input (the guess z0) is replaced by
- *         the previous call's first output (the unknowns z), from record 1 on;
+ *   warm  calls run in record order and each call's input named z0 (the guess; else the last
+ *         input) is replaced by the previous call's first output (the unknowns z), from record 1
+ *         on (a solve's cold_start input stays as the record gives it);
  *   fixed the same as cold (for functions without a guess);
  *   carry  for <name>_warm_step(..., z0, J0) -> (z, tip, R, J, ...): calls run in record order and
  *         the last two inputs (z0, J0) are replaced by the previous call's outputs 0 and 3 (z, J),
@@ -105,7 +106,11 @@ int main(int argc, char **argv) {
   casadi_int flag = out_size - 1; /* the "converged" output's value, else the last value */
   for (casadi_int i = 0; i < n_out; ++i)
     if (name_out(i) && strcmp(name_out(i), "converged") == 0) flag = out_off[i];
-  casadi_int n_z = nnz(sp_in(carry ? n_in - 2 : n_in - 1));
+  name_t name_in = (name_t)symbol(lib, fname, "_name_in");
+  casadi_int z_input = n_in - 1; /* the input named "z0" (the solves also take cold_start after it) */
+  for (casadi_int i = 0; i < n_in; ++i)
+    if (name_in(i) && strcmp(name_in(i), "z0") == 0) z_input = i;
+  casadi_int n_z = nnz(sp_in(carry ? n_in - 2 : z_input));
   casadi_int n_j = carry ? nnz(sp_in(n_in - 1)) : 0;
   if (carry && (n_out < 4 || nnz(sp_out(3)) != n_j || nnz(sp_out(0)) != n_z)) {
     fprintf(stderr, "mode %s needs outputs z (0) and J (3) matching inputs z0, J0\n", mode);
@@ -131,7 +136,7 @@ int main(int argc, char **argv) {
       for (casadi_int i = 0; i < n_in; ++i) arg[i] = record + in_off[i];
       if (warm && k > 0) {
         memcpy(guess, output + (k - 1) * out_size + out_off[0], sizeof(double) * n_z);
-        arg[n_in - 1] = guess;
+        arg[z_input] = guess;
       }
       if (carry && k > 0 && (!keep_good || good >= 0)) {
         const double *previous = output + (keep_good ? good : k - 1) * out_size;
