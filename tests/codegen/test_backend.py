@@ -266,3 +266,23 @@ def test_a_specialized_library_solves_another_robot_in_the_vm(compiled, table2):
     reference = vm_solution(cc.CosseratModel(other, steps_per_segment=4), path(1)[0], LOADS)
     assert solution.converged and not isinstance(solution, LazySolution)
     np.testing.assert_allclose(solution.tip_position, reference.tip_position, rtol=0, atol=1e-12)
+
+
+def test_an_unstable_warm_verdict_the_exact_test_overturns_is_converged(model, compiled, monkeypatch):
+    """A warm step's UNSTABLE comes from its carried matrix's det sign; where the exact Jacobian
+    and the certificate find the root stable, the backend reports it CONVERGED with the step's
+    stage as its strategy (review finding: strategy stayed "failed")."""
+    served = cc.codegen.COMPILED_BACKEND.library(model)
+    real = type(served).warm_solve
+
+    def carried_matrix_says_unstable(self, actuation, loads, guess):
+        solution = real(self, actuation, loads, guess)
+        solution.status, solution.converged, solution.strategy, solution.stable = (
+            SolveStatus.UNSTABLE, False, "failed", False)
+        return solution
+
+    start = model.solve(path(1)[0], LOADS)
+    monkeypatch.setattr(type(served), "warm_solve", carried_matrix_says_unstable)
+    solution = model.solve(path(2)[1], LOADS, guess=start.unknowns)
+    assert solution.status is SolveStatus.CONVERGED and solution.converged and solution.stable
+    assert solution.strategy.startswith("warm-step-")
