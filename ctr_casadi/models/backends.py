@@ -1,12 +1,13 @@
-"""The hook through which a compiled backend serves a model's solves: ``ShapeModel.solve``,
-``ShapeModel.stability`` and ``analysis.jacobians.tip_jacobians`` ask the registered backend
-first and run CasADi's virtual machine when there is none or it declines.
+"""The hook through which a backend serves a model's solves: ``ShapeModel.solve``,
+``ShapeModel.stability`` and ``analysis.jacobians.tip_jacobians`` ask the registered backend.
 
 The models do not import ``codegen`` (layering, ``tests/test_architecture.py``): ``codegen``
 registers its backend here when it is imported (``ctr_casadi.codegen.backend``; importing
 ``ctr_casadi`` imports it). A backend is any object with the three methods of
-``CompiledBackend``; each returns None to decline (the model has no compiled form, the backend
-is "vm", no C compiler), and the caller then evaluates the model's graph in the VM as before.
+``CompiledBackend``. Its solve answers every model with unknowns (from the compiled library, or
+the same solve Function evaluated in the VM) and returns None only for a model without unknowns;
+the two Jacobians may decline (None: no compiled library), and the caller then evaluates the
+model's graph in the VM.
 """
 
 from __future__ import annotations

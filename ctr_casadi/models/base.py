@@ -296,13 +296,6 @@ class ShapeModel:
             raise ValueError("guess must be finite")
         return guess
 
-    @staticmethod
-    def untwisted_actuation(q) -> np.ndarray:
-        """The same actuation with every alpha set to alpha_1 (no relative rotation)."""
-        q = np.array(q, dtype=float)
-        q[:q.size // 2] = q[0]
-        return q
-
     def solve(self, actuation: Actuation, loads: Loads | None = None, guess=None, robot: Robot | None = None) -> Solution:
         """Solve one actuation and load (``robot`` overrides the design) by the registered backend
         (``models.backends``: the generated solve, compiled or in the VM, one policy for both)."""

@@ -138,7 +138,7 @@ class CosseratContinuationModel(CosseratModel):
     """A Cosserat model's coarse twin (``CosseratModel.continuation_model``): the model's robot,
     point-force slots and ``skip_empty_segments`` at ``CONTINUATION_STEPS_PER_SEGMENT``, under its
     own name, so that its Functions and generated C never share a name with the model's. (The
-    solves use the model's settings: ``ShapeModel.solver``, ``policy.solve``.) A subclass that
+    solves use the model's settings: ``policy.fallback``.) A subclass that
     changes the physics must override ``continuation_model``."""
 
     name = "cosserat_continuation"

@@ -351,7 +351,7 @@ class PCSContinuationModel(PCSModel):
     slots and ``skip_empty_segments``, shooting formulation, at ``CONTINUATION_ORDER`` with
     ``CONTINUATION_PIECES_PER_SECTION``, under its own name, so that its Functions and generated C
     never share a name with the model's. (The solves use the model's settings:
-    ``ShapeModel.solver``, ``policy.solve``.) It has no twin itself."""
+    ``policy.fallback``.) It has no twin itself."""
 
     name = "pcs_continuation"
 
