@@ -26,8 +26,16 @@ class SolverSettings:
     continuation_steps: int = setting(4, count(1))
     """The ramp's first step is 1 / this of the load (then adapted)."""
     corrector_max_iter: int = setting(6, count(1))
-    """A ramp stage (and the coarse twin's polish) counts only if fast_newton converges within
-    this many iterations; otherwise the step is halved."""
+    """Newton iterations of a ramp stage's (and the coarse twin's polish's) fast_newton, which runs
+    only where Broyden's steps (``corrector_broyden_iterations``) missed; a stage counts only if
+    one of the two converges, otherwise the step is halved."""
+    corrector_broyden_iterations: int = setting(14, count(0))
+    """Broyden steps (``policy.broyden``: one residual evaluation each, where a Newton iteration
+    costs a Jacobian) before fast_newton, at most this many residual evaluations: in a ramp
+    stage's corrector (from the inverse Jacobian the ramp computed for its tangent at the last
+    accepted root), in the fallback's unloaded solve (from the Jacobian at zero) and in the coarse
+    twin's polish (from the model's Jacobian at the twin's root); fast_newton runs only where they
+    miss the tolerance. 0: fast_newton alone."""
     cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
     """On a cold start (no guess), loads whose load number (force x l_1^2 / EI_1 summed over the
     loads, ``ShapeModel.load_number_function``) exceeds this are followed from the unloaded robot
@@ -49,8 +57,9 @@ class SolverSettings:
     on the model; only if the polish does not count (``max_polish_distance``) is the load
     followed on the model. No effect on a model without a coarse twin."""
     max_polish_distance: float = setting(0.1, positive())
-    """The polish of the coarse twin's root counts only if it converges within
-    ``corrector_max_iter`` iterations, on the reference branch (det sign), and no farther than this
+    """The polish of the coarse twin's root (Broyden from the model's Jacobian there, then
+    fast_newton of ``corrector_max_iter`` iterations if that missed) counts only if it converges,
+    on the reference branch (det sign), and no farther than this
     times (1 + max|z_coarse|) from it (the two grids' roots differ by 0.2 % of that in the median,
     1.4 % at most, over 50 Table 4 configurations of Cosserat-12: a polish that moves farther
     has left the branch the coarse continuation followed)."""

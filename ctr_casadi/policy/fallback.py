@@ -12,6 +12,8 @@ import casadi as ca
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from .pieces import _judged, _snapped, _unloaded, rootfinder, short_circuit, solve_inputs
+from .broyden import newton_unless_root, quasi_newton
+from .det_sign import dense_inverse
 from .ramp import ramp_function, root_test
 from .settings import CodegenSettings
 
@@ -23,14 +25,20 @@ def _untwisted(model: ShapeModel, q):
 
 
 def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, p, ramp: ca.Function):
-    """The start of the load ramp: fast_newton on the unloaded robot ``w_free`` from z0; if that
+    """The start of the load ramp: Broyden's method (then fast_newton if it missed,
+    ``policy.broyden``) on the unloaded robot ``w_free`` from z0 and the Jacobian there; if that
     does not converge (a robot near a snap of its own), the tube rotations ramped in from the
     untwisted robot (``_untwisted``, solved from z0) by the same ramp and polished at q
     (short-circuit: only a failed unloaded solve pays). Returns (z, converged, rootfinder calls,
     whether the rotation ramp ran)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
-    z_free = solve(z0, q, w_free, p)
+    # Broyden from zeros on the Jacobian there: 4-6 residuals against 3-4 Newton iterations' Jacobians
+    if settings.corrector_broyden_iterations:
+        inverse0 = dense_inverse(model.name, model.n_unknowns)(jacobian_and_residual(z0, q, w_free, p)[0])
+    else:
+        inverse0 = ca.DM.zeros(model.n_unknowns, model.n_unknowns)
+    z_free = quasi_newton(model, settings, solve)(z0, inverse0, q, w_free, p)
     free_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w_free.sparsity()),
               ca.MX.sym("p", p.sparsity())]
@@ -92,7 +100,7 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
-    z_end, reached, solves, t_end, tangent, folded = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
+    z_end, reached, solves, t_end, tangent, folded, _ = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
     outputs = [z_end, reached, solves, ca.MX(float("nan"))]
     if settings.after_fold == "snap":  # only a ramp stopped by a fold (not by its stage budget) snaps
         fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
@@ -111,11 +119,13 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
-    """``_ramped`` on the model itself, then fast_newton at the full load: ``_judged`` outputs,
+    """``_ramped`` on the model itself, then fast_newton at the full load unless the ramp's end is
+    already a root there (``newton_unless_root``): ``_judged`` outputs,
     BRANCH_CHANGED where the unloaded solve or the ramp failed (SNAPPED where it snapped), then
     the rootfinder calls, whether the rotation ramp ran and the fold's load fraction."""
     z_end, reached, solves, rotated, fold = _ramped(model, settings, z0, q, w, p)
-    judged = _judged(model, settings, rootfinder(model, settings)(z_end, q, w, p), q, w, p,
+    final = newton_unless_root(model, settings, rootfinder(model, settings))
+    judged = _judged(model, settings, final(z_end, q, w, p), q, w, p,
                      ramp_failed=ca.logic_not(reached), snapped=_snapped(fold))
     return [*judged, solves + 1, rotated, fold]
 
@@ -123,7 +133,8 @@ def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) ->
 def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
     """The fallback: ``_ramp_on_model``, or, with a coarse twin (``ShapeModel.continuation_model``,
     ``settings.coarse_continuation``), ``_ramped`` on the twin and its root polished on the model
-    by fast_newton of at most ``corrector_max_iter`` iterations. The ramp on the model itself
+    by Broyden's method from the model's Jacobian there (then fast_newton of at most
+    ``corrector_max_iter`` iterations if it missed). The ramp on the model itself
     then runs only if the polish does not count: not CONVERGED (the det sign included), or
     farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root
     (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
@@ -132,8 +143,14 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
     z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold = _ramped(twin, settings, z0, q, w, p)
-    polish = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
-    polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
+    polish = quasi_newton(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
+    # Broyden from the model's Jacobian at the twin's root: one Jacobian, not one per Newton iteration
+    if settings.corrector_broyden_iterations:
+        jacobian = rootfinder(model, settings).get_function("jac_g_x")(z_coarse, q, w, p)[0]
+        inverse = dense_inverse(model.name, model.n_unknowns)(jacobian)
+    else:
+        inverse = ca.DM.zeros(model.n_unknowns, model.n_unknowns)
+    polished = _judged(model, settings, polish(z_coarse, inverse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
                        snapped=_snapped(twin_fold))
     moved = ca.norm_inf(polished[0] - z_coarse)
     status = polished[-1]

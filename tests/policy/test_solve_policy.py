@@ -174,15 +174,19 @@ def test_an_all_zero_guess_is_an_ordinary_guess_and_none_the_cold_start(looping_
 
 def test_a_failed_unloaded_solve_ramps_the_rotations_in_from_the_untwisted_robot():
     """The lab 2-tube robot (inner tube 5 % more curved), PCS order 4, 1 piece per section, at
-    alpha = (-1.228, 1.519) rad: direct Newton from zero fails on the unloaded robot, so the solve
-    ramps the relative rotation in from the untwisted robot (strategy says so) and lands on the
-    root a slow reference reaches: tube 2 rotated from alpha_1 in 200 warm-started steps."""
+    alpha = (-1.228, 1.519) rad: direct Newton from zero fails on the unloaded robot, so a solve
+    whose unloaded solve is fast_newton alone (``corrector_broyden_iterations=0``) ramps the
+    relative rotation in from the untwisted robot (strategy says so) and lands on the root a slow
+    reference reaches: tube 2 rotated from alpha_1 in 200 warm-started steps. The default
+    unloaded solve (Broyden from the Jacobian at zero) converges there without the rotation ramp,
+    to the same root."""
     from pathlib import Path
 
     lab = cc.Robot.from_file(Path(__file__).resolve().parents[2] / "examples" / "robots" / "lab_2tube.toml")
     inner = dataclasses.replace(lab.tubes[0], precurvature=1.05 * lab.tubes[0].precurvature)
     robot = cc.Robot((inner, lab.tubes[1]))
-    model = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0)
+    model = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0,
+                        settings=cc.SolverSettings(corrector_broyden_iterations=0))
     alpha, beta = (-1.2281787032278069, 1.519002020124132), (0.13403604498366606, 0.05039652501672214)
     direct = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0,
                          settings=cc.SolverSettings(continuation=False))
@@ -194,6 +198,9 @@ def test_a_failed_unloaded_solve_ramps_the_rotations_in_from_the_untwisted_robot
     slow = cc.follow_path(model, turns, progress=False)
     assert slow.converged and not any(step.snap for step in slow.steps)
     np.testing.assert_allclose(solution.tip_position, slow.steps[-1].solution.tip_position, rtol=0, atol=1e-12)
+    broyden = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0).solve(cc.Actuation(alpha, beta))
+    assert broyden.converged and broyden.stable and broyden.strategy == "fast-newton+load-continuation"
+    np.testing.assert_allclose(broyden.tip_position, solution.tip_position, rtol=0, atol=1e-12)
 
 
 def _scaled(loads, t):
