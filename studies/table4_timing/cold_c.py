@@ -5,11 +5,13 @@ model's coarse twin against the continuation on the model itself, over the Table
         [--pcs 1x10 2x5] [--repeats 3]
 
 Per model (Cosserat with ``--steps`` RK4 steps per segment, no point-force slots; PCS
-``ORDERxPIECES`` with ``--pcs``, the default two point-force slots as in Table 4) two libraries
-are generated: the default one (``CodegenSettings.coarse_continuation``: the ramp runs on the twin
-with 2 RK4 steps per segment and the root is polished on the model) and one with
-``coarse_continuation=False`` (the ramp on the model itself). Each configuration is solved cold
-(``GeneratedModel.solve_tip`` from the zero guess) ``--repeats`` times by each, in alternation,
+``ORDERxPIECES`` with ``--pcs``, the default two point-force slots as in Table 4, with its coarse
+twin) three libraries are generated (``VARIANTS``): the default one
+(``CodegenSettings.coarse_continuation``: the ramp runs on the twin and the root is polished on
+the model), one with ``coarse_continuation=False`` (the ramp on the model itself), and the
+default with ``corrector_broyden_iterations=0`` (fast_newton alone in the ramp, the unloaded
+solve and the polish: the policy before ``policy.broyden``; not with ``--quick``). Each configuration is solved cold
+(``GeneratedModel.solve_tip``, cold) ``--repeats`` times by each, in alternation,
 and its best time kept; the table gives the median and mean over the configurations, the converged
 counts, whether the statuses agree and the largest tip distance where both converged. Times are
 wall times of the Python call (the foreign call is almost all of it).
@@ -52,31 +54,50 @@ def timed_solves(generated, encoded, repeats: int, all_times: bool = False) -> t
     return (times if all_times else times.min(axis=0)), results
 
 
-def compare(label: str, model, configurations, repeats: int, progress: Progress) -> dict:
-    """One table row: the twin's library against the model-only one on ``configurations``; the
-    two alternate configuration by configuration, so that a loaded machine slows both alike."""
-    twin = codegen.generate(model, with_jacobians=False)
-    own = codegen.generate(model, settings=CodegenSettings(coarse_continuation=False, with_jacobians=False))
+#: The libraries of a row: the default (the twin's ramp, Broyden's corrector, ``policy.broyden``),
+#: the ramp on the model itself, and the default with fast_newton alone (the policy before Broyden).
+VARIANTS = {"twin": {}, "own": {"coarse_continuation": False}, "newton": {"corrector_broyden_iterations": 0}}
+
+
+def compare(label: str, model, configurations, repeats: int, progress: Progress,
+            variants: tuple = tuple(VARIANTS)) -> dict:
+    """One table row: the ``variants`` libraries (twin and own always) on ``configurations``; they
+    alternate configuration by configuration, so that a loaded machine slows them alike."""
+    libraries = {name: codegen.generate(model, settings=CodegenSettings(with_jacobians=False, **VARIANTS[name]))
+                 for name in variants}
     loads = cc.presets.table3_loads()
     encoded = [model.encode(actuation, loads)[:2] for actuation in configurations]
-    r_twin, r_own = [], []
-    t_twin, t_own = np.full((repeats, len(encoded)), np.inf), np.full((repeats, len(encoded)), np.inf)
+    results = {name: [] for name in libraries}
+    times = {name: np.full((repeats, len(encoded)), np.inf) for name in libraries}
     for k, pair in enumerate(encoded):
-        for generated, times, results in ((twin, t_twin, r_twin), (own, t_own, r_own)):
+        for name, generated in libraries.items():
             passes, (result,) = timed_solves(generated, [pair], repeats, all_times=True)
-            times[:, k] = passes[:, 0]
-            results.append(result)
-    t_twin, t_own = t_twin.min(axis=0), t_own.min(axis=0)
+            times[name][:, k] = passes[:, 0]
+            results[name].append(result)
+    best = {name: t.min(axis=0) for name, t in times.items()}
     progress.step(label)
+    r_twin, r_own = results["twin"], results["own"]
     both = [(a[2], b[2]) for a, b in zip(r_twin, r_own) if a[0] and b[0]]
-    return {
+    row = {
         "model": label, "configurations": len(configurations),
-        "twin_median_ms": 1e3 * float(np.median(t_twin)), "twin_mean_ms": 1e3 * float(np.mean(t_twin)),
-        "own_median_ms": 1e3 * float(np.median(t_own)), "own_mean_ms": 1e3 * float(np.mean(t_own)),
-        "median_speedup": float(np.median(t_own) / np.median(t_twin)),
+        "twin_median_ms": 1e3 * float(np.median(best["twin"])), "twin_mean_ms": 1e3 * float(np.mean(best["twin"])),
+        "own_median_ms": 1e3 * float(np.median(best["own"])), "own_mean_ms": 1e3 * float(np.mean(best["own"])),
+        "median_speedup": float(np.median(best["own"]) / np.median(best["twin"])),
         "twin_converged": sum(r[0] for r in r_twin), "own_converged": sum(r[0] for r in r_own),
         "statuses_agree": sum(a[1] == b[1] for a, b in zip(r_twin, r_own)),
         "max_tip_difference_m": max((float(np.linalg.norm(a - b)) for a, b in both), default=float("nan")),
+    }
+    if "newton" not in results:
+        return row
+    r_newton = results["newton"]
+    before = [(a[2], b[2]) for a, b in zip(r_twin, r_newton) if a[0] and b[0]]
+    return row | {
+        "fast_newton_only_mean_ms": 1e3 * float(np.mean(best["newton"])),
+        "broyden_mean_speedup": float(np.mean(best["newton"]) / np.mean(best["twin"])),
+        "fast_newton_only_converged": sum(r[0] for r in r_newton),
+        "fast_newton_only_statuses_agree": sum(a[1] == b[1] for a, b in zip(r_twin, r_newton)),
+        "max_tip_difference_to_fast_newton_only_m": max((float(np.linalg.norm(a - b)) for a, b in before),
+                                                        default=float("nan")),
     }
 
 
@@ -95,7 +116,9 @@ def main(argv=None) -> dict:
         models[f"PCS order {order}, N={pieces}, 2 slots"] = cc.PCSModel(robot, pieces_per_section=pieces, order=order,
                                                                            coarse_twin=True)
     progress = Progress(len(models), "cold C", enabled=not args.no_progress)
-    rows = [compare(label, model, configurations, repeats, progress) for label, model in models.items()]
+    # --quick (the test suite's run) skips the fast_newton-only library: one build less
+    variants = ("twin", "own") if args.quick else tuple(VARIANTS)
+    rows = [compare(label, model, configurations, repeats, progress, variants) for label, model in models.items()]
     write_table(rows, args.output / "cold_c", title="Cold generated Cosserat and PCS solves under the Table 3 forces")
     summary = {"rows": rows, "environment": environment_note(), "repeats": repeats}
     path = args.output / "cold_c.json"  # beside the Table 4 study's own summary.json
