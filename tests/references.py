@@ -292,7 +292,9 @@ def certify_node_by_node(arc_length, config, momentum, ends, end_names=None, tol
 def reference_load_continuation(model, corrector, z, q, w_start, w_end, p, settings):
     """An independent numpy loop of the load ramp's rules (``policy.ramp``, the package's one
     continuation loop): tangent predictor dz/dt = -J^-1 dr/dw (w_end - w_start) from the model's
-    exact Jacobian, ``corrector(z_guess, q, w) -> (z, converged)``, a step accepted if the
+    exact Jacobian, ``corrector(z_guess, q, w, jacobian) -> (z, converged)`` (``jacobian``: the
+    exact dr/dz at the last accepted root, which the generated corrector starts Broyden's method
+    from), a step accepted if the
     corrector converged, kept the start's det sign and landed within ``max_corrector_ratio``
     (predictor step + 1e-6 (1 + max|z|)) of the prediction; halved on rejection, grown by 1.5 on
     acceptance; at most ``load_continuation_stages`` corrector calls; it fails below
@@ -309,29 +311,29 @@ def reference_load_continuation(model, corrector, z, q, w_start, w_end, p, setti
         jacobian = np.asarray(model.shooting_jacobian_function(z, q, w, p), dtype=float)
         sign = int(np.linalg.slogdet(jacobian)[0]) if np.all(np.isfinite(jacobian)) else 0
         if sign == 0:
-            return 0, np.zeros_like(z)
+            return 0, np.zeros_like(z), jacobian
         tangent = -np.linalg.solve(jacobian, np.asarray(rate(z, q, w, p, dw), dtype=float).ravel())
-        return sign, tangent if np.all(np.isfinite(tangent)) else np.zeros_like(tangent)
+        return sign, tangent if np.all(np.isfinite(tangent)) else np.zeros_like(tangent), jacobian
 
     def inf_norm(v):
         return float(np.max(np.abs(v), initial=0.0))
 
     z = np.asarray(z, dtype=float).ravel()
     t, dt, calls = 0.0, 1.0 / settings.continuation_steps, 0
-    sign, tangent = path_point(z, w_start)
+    sign, tangent, jacobian = path_point(z, w_start)
     while t < 1.0 and calls < settings.load_continuation_stages and dt >= settings.min_continuation_step:
         t_next = min(1.0, t + dt)
         z_pred = z + (t_next - t) * tangent
         w = np.asarray(w_start) + t_next * dw
-        z_try, ok = corrector(z_pred, q, w)
+        z_try, ok = corrector(z_pred, q, w, jacobian)
         calls += 1
         close = inf_norm(z_try - z_pred) <= settings.max_corrector_ratio * (inf_norm(z_pred - z) + 1e-6 * (1 + inf_norm(z)))
         accepted = False
         if ok and close:
-            sign_try, tangent_try = path_point(z_try, w)
+            sign_try, tangent_try, jacobian_try = path_point(z_try, w)
             accepted = sign_try == sign
         if accepted:
-            z, t, tangent = z_try, t_next, tangent_try
+            z, t, tangent, jacobian = z_try, t_next, tangent_try, jacobian_try
             dt = min(1.5 * dt, 1.0 - t) if t < 1.0 else dt
         else:
             dt /= 2

@@ -92,11 +92,17 @@ def newton_unless_root(model: ShapeModel, settings: CodegenSettings, newton: ca.
     evaluation), else the rootfinder ``newton`` from z0 (short-circuit). fast_newton's first
     iteration evaluates the Jacobian before it tests the residual; at a start that is already a
     root (the load ramp's end, whose last stage converged at the full load) that Jacobian is waste."""
-    graph = model.graph_with_directions(settings.derivative_directions, residual_only=True)
     inputs = [ca.MX.sym(n, model.graph.sparsity_in(k)) for k, n in enumerate(("z0", "q", "w", "p"))]
     z0, q, w, p = inputs
-    root = symbolic_is_converged(symbolic_residual_norm(graph(z0, q, w, p), z0), settings.tolerance)
+    root = is_root(model, settings, z0, q, w, p)
     name = newton.name() + "_unless_root"
     switch = short_circuit((name + "_switch", name + "_newton", name + "_kept"), inputs, [newton(z0, q, w, p)], [z0],
                            "root")
     return ca.Function(name, inputs, [switch(root, *inputs, z0)])
+
+
+def is_root(model: ShapeModel, settings: CodegenSettings, z, q, w, p):
+    """1 where max|r(z)| <= tolerance (and r finite): one residual evaluation, where a root test
+    that also needs the det sign (``ramp.root_test``) pays a Jacobian."""
+    graph = model.graph_with_directions(settings.derivative_directions, residual_only=True)
+    return symbolic_is_converged(symbolic_residual_norm(graph(z, q, w, p), z), settings.tolerance)

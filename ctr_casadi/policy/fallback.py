@@ -12,7 +12,7 @@ import casadi as ca
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from .pieces import _judged, _snapped, _unloaded, rootfinder, short_circuit, solve_inputs
-from .broyden import newton_unless_root, quasi_newton
+from .broyden import is_root, newton_unless_root, quasi_newton
 from .det_sign import dense_inverse
 from .ramp import ramp_function, root_test
 from .settings import CodegenSettings
@@ -39,16 +39,17 @@ def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, 
     else:
         inverse0 = ca.DM.zeros(model.n_unknowns, model.n_unknowns)
     z_free = quasi_newton(model, settings, solve)(z0, inverse0, q, w_free, p)
-    free_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_free, q, w_free, p)
+    # the convergence flag alone: the ramp's start tests the det sign with its own Jacobian
+    free_ok = is_root(model, settings, z_free, q, w_free, p)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w_free.sparsity()),
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
     q_easy = _untwisted(model, q_s)
     z_easy = solve(z_s, q_easy, w_s, p_s)
-    easy_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_easy, q_easy, w_s, p_s)
+    easy_ok = is_root(model, settings, z_easy, q_easy, w_s, p_s)
     z_turned, turned, stages, *_ = ramp(z_easy, q_easy, q_s, w_s, w_s, p_s)
     z_polished = solve(z_turned, q_s, w_s, p_s)
-    polished_ok, _, _ = root_test(jacobian_and_residual, settings.tolerance, z_polished, q_s, w_s, p_s)
+    polished_ok = is_root(model, settings, z_polished, q_s, w_s, p_s)
     rotated = [z_polished, ca.logic_and(ca.logic_and(easy_ok, turned), polished_ok), 3 + stages, ca.MX(1)]
     names = (model.name + "_rotation_switch", model.name + "_rotation_ramp", model.name + "_rotation_skip")
     switch = short_circuit(names, inputs, rotated, [inputs[0], ca.MX(1), ca.MX(1), ca.MX(0)], "free")

@@ -13,6 +13,8 @@ import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings, build_hash, solve_functions
 from ctr_casadi.numerics.convergence import is_converged, residual_norm
 from ctr_casadi.numerics.status import status_from_values
+from ctr_casadi.policy.broyden import quasi_newton
+from ctr_casadi.policy.det_sign import dense_inverse
 
 from ..conftest import COLD_HEAVY_ACTUATIONS
 from ..references import reference_load_continuation
@@ -343,19 +345,22 @@ def test_fallback_ramp_rejects_a_jump_to_another_branch(model):
 @pytest.mark.parametrize("stages", [1, 64])
 def test_fallback_is_the_reference_continuation(model, stages):
     # Where the fallback ran, the generated ramp is an independent numpy loop of its rules
-    # (tests/references.py: step control and acceptance rules) with the generated fast_newton
-    # Functions as corrector and ``max_continuation_solves`` as its solve budget: the same stages
-    # are accepted, so the same root and the same status (BRANCH_CHANGED where the ramp fell short).
+    # (tests/references.py: step control and acceptance rules) with the generated correctors
+    # (Broyden from the Jacobian at the last root, then fast_newton: policy.broyden) and
+    # ``max_continuation_solves`` as its solve budget: the same stages are accepted, so the same
+    # root and the same status (BRANCH_CHANGED where the ramp fell short).
     settings = CodegenSettings(max_continuation_solves=stages, coarse_continuation=False)
     solve = solve_functions(model, settings)["solve"]
     newton = cc.codegen.rootfinder(model, settings)
-    corrector = cc.codegen.rootfinder(model, settings, max_iter=settings.corrector_max_iter)
+    corrector = quasi_newton(model, settings, cc.codegen.rootfinder(model, settings, max_iter=settings.corrector_max_iter))
+    unloaded_solve = quasi_newton(model, settings, newton)
+    inverse = dense_inverse(model.name, model.n_unknowns)
     loads = cc.presets.table3_loads()
     actuations = ACTUATIONS + [COLD_HEAVY_ACTUATIONS[1]]
     fallbacks = 0
 
-    def correct(z, q, w):
-        z = np.asarray(corrector(z, q, w, p)).ravel()
+    def correct(z, q, w, jacobian):
+        z = np.asarray(corrector(z, inverse(jacobian), q, w, p)).ravel()
         return z, is_converged(residual_norm(model.residual_function(z, q, w, p), z), settings.tolerance)
 
     for actuation in actuations:
@@ -365,7 +370,9 @@ def test_fallback_is_the_reference_continuation(model, stages):
             continue
         fallbacks += 1
         w_free = model.unloaded_load_vector(loads)
-        z_free = np.asarray(newton(model.default_guess(q, w, p), q, w_free, p)).ravel()
+        z_start = model.default_guess(q, w, p)
+        jacobian0 = np.asarray(model.shooting_jacobian_function(z_start, q, w_free, p), dtype=float)
+        z_free = np.asarray(unloaded_solve(z_start, inverse(jacobian0), q, w_free, p)).ravel()
         assert is_converged(residual_norm(model.residual_function(z_free, q, w_free, p), z_free), settings.tolerance)
         z_end, completed = reference_load_continuation(model, correct, z_free, q, w_free, w, p, settings)
         z = np.asarray(newton(z_end, q, w, p)).ravel()
