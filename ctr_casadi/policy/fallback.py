@@ -68,7 +68,8 @@ def _snap(model: ShapeModel, settings: CodegenSettings, ramp: ca.Function, z_fol
     branch's ``tangent`` there): the load just past the fold (t_fold + ``min_continuation_step``),
     Newton from ``z_fold`` kicked along the unit tangent by ``SNAP_KICKS`` until one lands on a root
     with the reference det sign, then the ramp from there to w1. Returns (z at the end, reached,
-    rootfinder calls): reached only if a kick landed and the second ramp got to w1."""
+    rootfinder calls, the det sign at the end: the second ramp's): reached only if a kick landed
+    and the second ramp got to w1."""
     solve = rootfinder(model, settings)
     test = solve.get_function("jac_g_x")
     t_snap = ca.fmin(1, t_fold + settings.min_continuation_step)
@@ -81,8 +82,9 @@ def _snap(model: ShapeModel, settings: CodegenSettings, ramp: ca.Function, z_fol
         ok, sign, _ = root_test(test, settings.tolerance, z_try, q, w_snap, p)
         good = ca.logic_and(ca.logic_not(landed), ca.logic_and(ok, sign == model.reference_det_sign))
         z_land, landed, calls = ca.if_else(good, z_try, z_land), ca.logic_or(landed, good), calls + 1
-    z_end, reached, stages, *_ = ramp(z_land, q, q, w_snap, w1, p)
-    return ca.if_else(landed, z_end, z_fold), ca.logic_and(landed, reached), calls + ca.if_else(landed, stages, 0)
+    z_end, reached, stages, _, _, _, _, sign = ramp(z_land, q, q, w_snap, w1, p)
+    return (ca.if_else(landed, z_end, z_fold), ca.logic_and(landed, reached), calls + ca.if_else(landed, stages, 0),
+            sign)
 
 
 def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
@@ -91,7 +93,7 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     that meets a fold goes on by ``_snap`` (short-circuit). Returns (z at the end of the ramp,
     reached: the unloaded solve converged and the ramp got to the full load, rootfinder calls:
     the unloaded solves and the ramps' stage solves, whether the rotation ramp ran, the fold's
-    load fraction: nan without a snap)."""
+    load fraction: nan without a snap, the det sign at the end where reached: the last ramp's)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
     corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
@@ -101,22 +103,24 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
-    z_end, reached, solves, t_end, tangent, folded, _ = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
-    outputs = [z_end, reached, solves, ca.MX(float("nan"))]
+    z_end, reached, solves, t_end, tangent, folded, _, sign = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
+    outputs = [z_end, reached, solves, ca.MX(float("nan")), sign]
     if settings.after_fold == "snap":  # only a ramp stopped by a fold (not by its stage budget) snaps
         fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
                 ca.MX.sym("solves")]
         snapped = _snap(model, settings, ramp, fold[0], fold[1], fold[2], q_s, _unloaded(model, w_s), w_s, p_s)
         names = (model.name + "_snap_switch", model.name + "_snap_run", model.name + "_snap_skip")
         # the fold's load fraction only where the snap landed and reached the full load
-        run = [snapped[0], snapped[1], fold[3] + snapped[2], ca.if_else(snapped[1], fold[1], float("nan"))]
+        run = [snapped[0], snapped[1], fold[3] + snapped[2], ca.if_else(snapped[1], fold[1], float("nan")),
+               snapped[3]]
         switch = short_circuit(names, [*inputs, *fold], run, outputs, "ramped")
         outputs = list(switch(ca.logic_not(folded), *inputs, z_end, t_end, tangent, solves, *outputs))
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
-    switch = short_circuit(names, inputs, outputs, [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan"))], "start")
-    z_end, reached, solves, fold = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0),
-                                          ca.MX(float("nan")))
-    return z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold
+    switch = short_circuit(names, inputs, outputs, [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan")), ca.MX(0)],
+                           "start")
+    z_end, reached, solves, fold, sign = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0),
+                                                ca.MX(float("nan")), ca.MX(0))
+    return z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold, sign
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -124,10 +128,13 @@ def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) ->
     already a root there (``newton_unless_root``): ``_judged`` outputs,
     BRANCH_CHANGED where the unloaded solve or the ramp failed (SNAPPED where it snapped), then
     the rootfinder calls, whether the rotation ramp ran and the fold's load fraction."""
-    z_end, reached, solves, rotated, fold = _ramped(model, settings, z0, q, w, p)
-    final = newton_unless_root(model, settings, rootfinder(model, settings))
-    judged = _judged(model, settings, final(z_end, q, w, p), q, w, p,
-                     ramp_failed=ca.logic_not(reached), snapped=_snapped(fold))
+    z_end, reached, solves, rotated, fold, sign = _ramped(model, settings, z0, q, w, p)
+    z = newton_unless_root(model, settings, rootfinder(model, settings))(z_end, q, w, p)
+    # a ramp that reached the full load ends with a root test at exactly (z_end, q, w): where the
+    # final solve kept z_end, its det sign is the ramp's and the judgement needs no Jacobian
+    kept = ca.logic_and(reached, ca.norm_inf(z - z_end) == 0)
+    judged = _judged(model, settings, z, q, w, p, ramp_failed=ca.logic_not(reached), snapped=_snapped(fold),
+                     known_sign=(kept, sign))
     return [*judged, solves + 1, rotated, fold]
 
 
@@ -143,7 +150,7 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
-    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold = _ramped(twin, settings, z0, q, w, p)
+    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _ = _ramped(twin, settings, z0, q, w, p)
     polish = quasi_newton(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
     # Broyden from the model's Jacobian at the twin's root: one Jacobian, not one per Newton iteration
     if settings.corrector_broyden_iterations:

@@ -111,13 +111,35 @@ def _snapped(fold):
     return fold >= 0
 
 
-def _judged(model: ShapeModel, settings: CodegenSettings, z, q, w, p, ramp_failed=0, snapped=0) -> list:
+def _sign_unless_known(model: ShapeModel, settings: CodegenSettings) -> ca.Function:
+    """``sign(known, value, z, q, w, p)``: ``value`` where ``known`` is 1, else the det sign of the
+    Jacobian at z (short-circuit: the Jacobian only then). One Function per model and settings."""
+    cache = model.__dict__.setdefault("_codegen_known_signs", {})
+    key = (settings.tolerance, settings.derivative_directions)
+    if key not in cache:
+        inputs = [ca.MX.sym(n, model.graph.sparsity_in(k)) for k, n in enumerate(("z", "q", "w", "p"))]
+        jacobian = rootfinder(model, settings).get_function("jac_g_x")(*inputs)[0]
+        name = model.name + "_det_sign_unless_known"
+        switch = short_circuit((name + "_switch", name + "_jacobian", name + "_known"), inputs, [det_sign(jacobian)],
+                               [ca.MX.sym("value")], "sign")
+        known, value = ca.MX.sym("known"), ca.MX.sym("value")
+        cache[key] = ca.Function(name, [known, value, *inputs], [switch(known, *inputs, value)])
+    return cache[key]
+
+
+def _judged(model: ShapeModel, settings: CodegenSettings, z, q, w, p, ramp_failed=0, snapped=0,
+            known_sign=None) -> list:
     """``outputs_at`` z with ``converged`` replaced by (converged, status): the det sign of the
     Jacobian at z (a factorization, ``det_sign``) against ``model.reference_det_sign``; a stable
-    root reached past a snap is SNAPPED."""
+    root reached past a snap is SNAPPED. ``known_sign`` = (flag, sign): where flag is 1 the det
+    sign at this very z, q, w is already known (the load ramp's last root test) and no Jacobian is
+    evaluated."""
     outputs = outputs_at(model, settings.tolerance, z, q, w, p)
     *rest, norm, residual_ok = outputs
-    jacobian = rootfinder(model, settings).get_function("jac_g_x")(z, q, w, p)[0]
-    sign_ok = det_sign(jacobian) == model.reference_det_sign
+    if known_sign is None:
+        sign = det_sign(rootfinder(model, settings).get_function("jac_g_x")(z, q, w, p)[0])
+    else:
+        sign = _sign_unless_known(model, settings)(*known_sign, z, q, w, p)
+    sign_ok = sign == model.reference_det_sign
     status = status_expression(0, norm < ca.inf, residual_ok, sign_ok, ramp_failed, snapped)
     return [*rest, norm, status == int(SolveStatus.CONVERGED), status]
