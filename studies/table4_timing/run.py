@@ -65,6 +65,10 @@ def main(argv=None) -> dict:
 
         for label in ("PCS order 1 (paper), N=10, Newton", "PCS order 2, N=5, Newton", "Cosserat, 40 RK4 steps/segment"):
             models[label.replace("Newton", "").rstrip(", ") + " [generated C]"] = codegen.generate(models[label], with_jacobians=False)
+        # the paper's row with the opt-in coarse twin (PCSModel(coarse_twin=True): the load ramp on
+        # order 2 / 2 pieces, polished on the model; opt-in, docs/solving.md)
+        twin = PCSModel(robot, pieces_per_section=pieces, order=1, coarse_twin=True)
+        models["PCS order 1 (paper), N=10, coarse twin [generated C]"] = codegen.generate(twin, with_jacobians=False)
     configurations = random_table2_configurations(count, seed=args.seed)
     reference_label = "Cosserat, 40 RK4 steps/segment"
     rows = []
