@@ -13,6 +13,10 @@ For each robot of ``walks.walk_robots`` (Table 2 and Table 5, under load) and ea
 - ``model.solve(actuation, loads, guess=previous.unknowns)`` through the default (compiled)
   backend, from Python.
 
+A floor row per robot, model and clock times ``<name>_graph`` (one residual evaluation: the same
+operations on every call) at the walk's roots: the tail this machine puts on a constant workload,
+below which no warm-step ratio can go.
+
 Each row gives p50, p99, p99.9 and max, their ratios to the median, which stage the steps above
 p99 and the slowest step took (0 chord, 1 fresh Jacobian, 2 full solve), and the residual and
 Jacobian evaluations per step (from each step's stage and chord steps). ``costs`` adds, per model
@@ -118,6 +122,25 @@ def c_tail(harness: Path, generated: GeneratedModel, where: WalkRobot, walk: np.
     cells = tail_cells(stats["times_us"], stages)
     cells.update(evaluation_cells(stages, chord, generated.settings))
     cells.update({"converged": f"{converged}/{len(walk)}", "load": (*load, *os.getloadavg())})
+    return cells
+
+
+def floor_tail(harness: Path, generated: GeneratedModel, where: WalkRobot, walk: np.ndarray, clock: str = "wall") -> dict:
+    """The machine's own tail: ``<name>_graph`` (one residual evaluation, the same operations on
+    every call) at the walk's roots, timed per call in the harness on ``clock``. A warm step's
+    tail ratios cannot be smaller than this constant workload's, whatever the step does."""
+    model = generated.model
+    q0, w, p = model.encode(Actuation.from_q(walk[0]), where.loads)
+    n_z, z = model.n_unknowns, _start_root(generated, where)
+    rows = [{"q": q, "w": w, "p": p, "z0": z, "J0": np.zeros((n_z, n_z))} for q in walk]
+    _, out = run_harness(harness, generated, "warm_step", records(generated, "warm_step", rows), "carrygood", 1)
+    at_roots = [{"z": out["z"][k], "q": q, "w": w, "p": p} for k, q in enumerate(walk)]
+    load = os.getloadavg()
+    stats, _ = run_harness(harness, generated, "graph", records(generated, "graph", at_roots), "fixed", 1, clock,
+                           with_times=True)
+    cells = percentiles(stats["times_us"])
+    cells.update({"p99.9 / p50": cells["p99.9"] / cells["p50"], "max / p50": cells["max"] / cells["p50"],
+                  "converged": "n/a", "load": (*load, *os.getloadavg())})
     return cells
 
 
@@ -235,6 +258,12 @@ def run_tail(harness: Path, build_dir: Path, walk_settings: WalkSettings, cases:
                 cells = c_tail(harness, generated, where, walk, clock)
                 rows.append({"robot": where.label, "model": label, "runner": f"C warm step, {variant}, {clock}",
                              **cells})
+            if "default" in built:
+                for clock in clocks:
+                    print(f"tail: {where.label}, {label}, C residual (the machine's floor), {clock} clock ...", flush=True)
+                    cells = floor_tail(harness, built["default"], where, walk, clock)
+                    rows.append({"robot": where.label, "model": label,
+                                 "runner": f"C one residual, fixed work (floor), {clock}", **cells})
             if python and "default" in built:
                 print(f"tail: {where.label}, {label}, model.solve ...", flush=True)
                 cells = python_tail(built["default"], where, walk)

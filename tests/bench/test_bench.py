@@ -29,4 +29,10 @@ def test_quick_benchmark_writes_its_table(tmp_path, tmp_path_factory):
     for runner in ("C warm step, default, wall", "C warm step, default, cpu", "model.solve warm (Python)"):
         row = [line for line in tail.splitlines() if line.startswith(f"| Table 2 | Cosserat, 4 steps | {runner} |")]
         assert len(row) == 1 and "| 300/300 |" in row[0], runner
+    # the machine's floor: one residual per call, timed per call on both clocks
+    for clock in ("wall", "cpu"):
+        (row,) = [line for line in tail.splitlines()
+                  if line.startswith(f"| Table 2 | Cosserat, 4 steps | C one residual, fixed work (floor), {clock} |")]
+        p50 = float(row.split("|")[5])
+        assert p50 > 0 and "| n/a |" in row  # the floor has no convergence or stages to report
     assert any(line.startswith("| Cosserat, 4 steps | ") for line in tail.splitlines())
