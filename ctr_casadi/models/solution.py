@@ -46,8 +46,9 @@ class Solution:
     """Max-abs residual of the final unknowns [1/m]."""
     iterations: int
     """What the solve counted: the generated solve's rootfinder calls (the direct solve, the
-    unloaded solves, the load ramp's stages, the polish: each at most ``SolverSettings.max_iter``
-    or ``corrector_max_iter`` Newton iterations), a warm step's chord steps, the Lyapunov loop's
+    unloaded solves, the load ramp's stages, the polish, the final solve: each at most
+    ``SolverSettings.corrector_broyden_iterations`` Broyden residuals and ``max_iter`` or
+    ``corrector_max_iter`` Newton iterations), a warm step's chord steps, the Lyapunov loop's
     iterations; 0 for a closed form."""
     unknowns: np.ndarray
     """The solver's unknown vector; pass it as ``guess`` to the next solve."""

@@ -37,9 +37,9 @@ class SolverSettings:
     twin's polish (from the model's Jacobian at the twin's root); fast_newton runs only where they
     miss the tolerance. 0: fast_newton alone. Why 25: a cold solve of PCS order 1 / 10 pieces
     under the Table 3 forces (20 Table 4 configurations, a numpy replica of the policy counting
-    evaluations) takes 11.4 Jacobians on the mean at 14, 7.4 at 20 and 6.8 at 25, 30 and 40 (the
-    Jacobians of the root tests and the judgement alone: no fast_newton left), for 61-64
-    residuals."""
+    evaluations, before the judgement reused the ramp's det sign) takes 11.4 Jacobians on the mean
+    at 14, 7.4 at 20 and 6.8 at 25, 30 and 40 (the unloaded start's, the ramp's start, one root
+    test per stage and the judgement's alone: no fast_newton left), for 61-64 residuals."""
     cold_start_load_number: float = setting(1.0, number(0.0, finite=False))
     """On a cold start (no guess), loads whose load number (force x l_1^2 / EI_1 summed over the
     loads, ``ShapeModel.load_number_function``) exceeds this are followed from the unloaded robot

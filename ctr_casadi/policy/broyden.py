@@ -25,43 +25,52 @@ def broyden_function(model: ShapeModel, settings: CodegenSettings) -> ca.Functio
     residual evaluations r(z), each followed by the step dz = -H r(z) unless max|r(z)| <= tolerance
     (then z is returned, converged 1), with H ~ J^-1 updated after the first by the "good"
     Broyden rank-one (Sherman-Morrison) update with the last (dz, r(z_new) - r(z)); a fold of
-    short-circuiting steps (the skipped ones cost a branch). converged 0: the last step's iterate
-    was not checked. A degenerate update (dz' H y = 0) gives a NaN step, so no convergence."""
+    short-circuiting steps (the skipped ones cost a branch). It stops, not converged, at the first
+    non-finite residual (a singular H, a degenerate update dz' H y = 0: no use evaluating on).
+    converged 0: the last step's iterate was not checked. One Function per model, tolerance,
+    count and derivative directions (the unloaded solve, the ramp and the polish share its C)."""
+    cache = model.__dict__.setdefault("_codegen_broyden_steps", {})
+    key = (settings.tolerance, settings.corrector_broyden_iterations, settings.derivative_directions)
+    if key in cache:
+        return cache[key]
     graph = model.graph_with_directions(settings.derivative_directions, residual_only=True)
     n_z = model.n_unknowns
     n_r = graph.sparsity_out(0).nnz()
     sizes = [graph.size1_in(k) for k in (1, 2, 3)]
-    n_x = n_z + 1 + n_z * n_z + n_r + n_z + 1  # z, done, vec(H), r_prev, dz, steps taken
+    n_x = n_z + 2 + n_z * n_z + n_r + n_z + 1  # z, converged, stopped, vec(H), r_prev, dz, steps taken
 
     def symbols():
         return ca.MX.sym("X", n_x), ca.MX.sym("c", sum(sizes))
 
     def split(X, c):
-        k = [n_z, n_z + 1, n_z + 1 + n_z * n_z, n_z + 1 + n_z * n_z + n_r, n_x - 1]
-        parts = (X[:k[0]], X[k[0]], ca.reshape(X[k[1]:k[2]], n_z, n_z), X[k[2]:k[3]], X[k[3]:k[4]], X[k[4]])
+        k = [n_z, n_z + 2, n_z + 2 + n_z * n_z, n_z + 2 + n_z * n_z + n_r, n_x - 1]
+        parts = (X[:k[0]], ca.reshape(X[k[1]:k[2]], n_z, n_z), X[k[2]:k[3]], X[k[3]:k[4]], X[k[4]])
         return parts, (c[:sizes[0]], c[sizes[0]:sizes[0] + sizes[1]], c[sizes[0] + sizes[1]:])
 
     name = f"{model.name}_broyden{settings.corrector_broyden_iterations}"
     X, c = symbols()
-    (z, _, H, r_prev, dz, taken), (q, w, p) = split(X, c)
+    (z, H, r_prev, dz, taken), (q, w, p) = split(X, c)
     residual = graph(z, q, w, p)
-    ok = symbolic_is_converged(symbolic_residual_norm(residual, z), settings.tolerance)
+    norm = symbolic_residual_norm(residual, z)  # inf where r or z is not finite
+    ok = symbolic_is_converged(norm, settings.tolerance)
     Hy = H @ (residual - r_prev)
     H_new = ca.if_else(taken > 0, H + ((dz - Hy) @ (dz.T @ H)) / (dz.T @ Hy), H)
     step = -H_new @ residual
-    active = ca.Function(name + "_step", [X, c], [ca.vertcat(ca.if_else(ok, z, z + step), ok, ca.vec(H_new), residual,
-                                                             step, taken + 1)])
+    active = ca.Function(name + "_step", [X, c], [ca.vertcat(ca.if_else(ok, z, z + step), ok,
+                                                             ca.logic_or(ok, norm == ca.inf), ca.vec(H_new),
+                                                             residual, step, taken + 1)])
     X2, c2 = symbols()
     switch = ca.Function.conditional(name + "_switch", [active], ca.Function(name + "_done", [X2, c2], [X2]))
     X3, c3 = symbols()
-    fold_step = ca.Function(name + "_fold_step", [X3, c3], [switch(X3[n_z], X3, c3)])
+    fold_step = ca.Function(name + "_fold_step", [X3, c3], [switch(X3[n_z + 1], X3, c3)])
     folded = fold_step.fold(settings.corrector_broyden_iterations)
     z0, Hs = ca.MX.sym("z", n_z), ca.MX.sym("H", n_z, n_z)
     qs, ws, ps = (ca.MX.sym(n, graph.sparsity_in(k)) for k, n in ((1, "q"), (2, "w"), (3, "p")))
     context = ca.repmat(ca.vertcat(qs, ws, ps), 1, settings.corrector_broyden_iterations)
-    final = folded(ca.vertcat(z0, 0, ca.vec(Hs), ca.DM.zeros(n_r), ca.DM.zeros(n_z), 0), context)
-    return ca.Function(name, [z0, Hs, qs, ws, ps], [final[:n_z], final[n_z]], ["z_start", "H", "q", "w", "p"],
-                       ["z", "converged"])
+    final = folded(ca.vertcat(z0, 0, 0, ca.vec(Hs), ca.DM.zeros(n_r), ca.DM.zeros(n_z), 0), context)
+    cache[key] = ca.Function(name, [z0, Hs, qs, ws, ps], [final[:n_z], final[n_z]], ["z_start", "H", "q", "w", "p"],
+                             ["z", "converged"])
+    return cache[key]
 
 
 def quasi_newton(model: ShapeModel, settings: CodegenSettings, newton: ca.Function) -> ca.Function:

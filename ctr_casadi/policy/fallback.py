@@ -39,7 +39,7 @@ def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, 
     else:
         inverse0 = ca.DM.zeros(model.n_unknowns, model.n_unknowns)
     z_free = quasi_newton(model, settings, solve)(z0, inverse0, q, w_free, p)
-    # the convergence flag alone: the ramp's start tests the det sign with its own Jacobian
+    # the convergence flag alone: the ramp's start evaluates the Jacobian there anyway (det sign, tangent)
     free_ok = is_root(model, settings, z_free, q, w_free, p)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w_free.sparsity()),
               ca.MX.sym("p", p.sparsity())]

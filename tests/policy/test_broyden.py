@@ -62,6 +62,8 @@ def test_a_broyden_miss_falls_back_to_fast_newton(model, stage):
 
 
 def test_newton_unless_root_keeps_a_root_and_solves_elsewhere(model, stage):
+    # what it returns is fast_newton's (which also keeps a root); what it saves there, the
+    # Jacobian fast_newton evaluates before its first test, is a cost: measured, not asserted
     z_free, jacobian, q, w, p = stage
     settings = CodegenSettings()
     newton = rootfinder(model, settings)
@@ -71,19 +73,28 @@ def test_newton_unless_root_keeps_a_root_and_solves_elsewhere(model, stage):
     np.testing.assert_array_equal(np.asarray(solve(z_free, q, w, p)).ravel(), root)
 
 
+def test_a_non_finite_step_stops_broyden_unconverged(model, stage):
+    z_free, jacobian, q, w, p = stage
+    z, converged = broyden_function(model, CodegenSettings())(z_free, np.full_like(jacobian, np.nan), q, w, p)
+    assert float(converged) == 0.0
+
+
 @pytest.mark.parametrize("actuation", COLD_HEAVY_ACTUATIONS)
 def test_the_cold_solve_finds_the_same_root_with_and_without_broyden(model, actuation, table3_loads):
     # the cold heavy start runs the unloaded solve, the ramp and the final solve; with Broyden in
-    # all three the same stages are accepted, so the same root and status, and fewer Jacobians
+    # all three the same stages are accepted, so the same root and status. The unknowns are not
+    # bitwise fast_newton's: Broyden's iterates answered (had every Broyden solve missed, each
+    # fast_newton fallback would run from the same start, and the results would be identical).
     q, w, p = model.encode(actuation, table3_loads)
     z0 = model.default_guess(q, w, p)
     results = {}
-    for iterations in (0, 14):
+    for iterations in (0, CodegenSettings().corrector_broyden_iterations):
         solve = solve_functions(model, CodegenSettings(corrector_broyden_iterations=iterations,
                                                        coarse_continuation=False))["solve"]
         results[iterations] = dict(zip(solve.name_out(), solve.call([q, w, p, z0, 1])))
-    without, with_broyden = results[0], results[14]
+    without, with_broyden = results[0], results[CodegenSettings().corrector_broyden_iterations]
     assert float(without["load_continuation"]) == float(with_broyden["load_continuation"]) == 1.0
     assert int(with_broyden["status"]) == int(without["status"]) == int(cc.SolveStatus.CONVERGED)
     np.testing.assert_allclose(np.asarray(with_broyden["tip_position"]), np.asarray(without["tip_position"]),
                                rtol=0, atol=1e-10)
+    assert not np.array_equal(np.asarray(with_broyden["z"]), np.asarray(without["z"]))

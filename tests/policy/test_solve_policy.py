@@ -12,6 +12,7 @@ import ctr_casadi as cc
 from ctr_casadi.cli import main
 from ctr_casadi.codegen.backend import using, vm_library
 from ctr_casadi.policy.pieces import _unloaded
+from ctr_casadi.policy.ramp import ramp_function
 
 from ..conftest import COLD_HEAVY_ACTUATIONS
 
@@ -198,9 +199,22 @@ def test_a_failed_unloaded_solve_ramps_the_rotations_in_from_the_untwisted_robot
     slow = cc.follow_path(model, turns, progress=False)
     assert slow.converged and not any(step.snap for step in slow.steps)
     np.testing.assert_allclose(solution.tip_position, slow.steps[-1].solution.tip_position, rtol=0, atol=1e-12)
-    broyden = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0).solve(cc.Actuation(alpha, beta))
+    default = cc.PCSModel(robot, pieces_per_section=1, order=4, point_force_slots=0)
+    broyden = default.solve(cc.Actuation(alpha, beta))
     assert broyden.converged and broyden.stable and broyden.strategy == "fast-newton+load-continuation"
     np.testing.assert_allclose(broyden.tip_position, solution.tip_position, rtol=0, atol=1e-12)
+    # the rotation ramp itself with the default (Broyden) corrector: from the untwisted robot's
+    # root to the slow path's end, its last stage at exactly q
+    settings = cc.codegen.CodegenSettings()
+    newton = cc.codegen.rootfinder(default, settings)
+    ramp = ramp_function(default, settings, cc.codegen.rootfinder(default, settings, max_iter=settings.corrector_max_iter),
+                         newton.get_function("jac_g_x"))
+    q, w, p = default.encode(cc.Actuation(alpha, beta))
+    q_easy = np.concatenate([[q[0], q[0]], q[2:]])
+    z_easy = np.asarray(newton(np.zeros(default.n_unknowns), q_easy, w, p)).ravel()
+    z_end, reached, *_ = ramp(z_easy, q_easy, q, w, w, p)
+    assert float(reached) == 1.0
+    np.testing.assert_allclose(np.asarray(z_end).ravel(), slow.steps[-1].solution.unknowns, rtol=0, atol=1e-8)
 
 
 def _scaled(loads, t):
