@@ -161,3 +161,18 @@ def test_default_model(tmp_path):
     # the error falls with the pieces (order 2: 5 against 2) and is a tip distance, > 0
     assert 0 < table[(2, 5)]["mean_je_percent"] < table[(2, 2)]["mean_je_percent"]
     assert all(row["max_je_percent"] >= row["mean_je_percent"] > 0 for row in table.values())
+
+
+def test_batch_against_the_naive_loop(tmp_path):
+    from studies.batch_vs_naive import run
+
+    out, summary = _run(run, tmp_path)
+    assert (out / "batch_vs_naive.csv").exists() and (out / "batch_vs_naive.md").exists()
+    rows = {row["solver"].split(",")[0]: row for row in summary["rows"]}
+    batches = [row for row in summary["rows"] if row["solver"].startswith("solve_batch")]
+    assert len(batches) == 2 and all(row["converged"] == row["configurations"] == 20 for row in batches)
+    assert rows["naive loop: PCS order 1"]["ratio_to_naive_loop"] == 1.0
+    # each ratio is the row's time over the naive loop's, both measured in this run
+    naive_us = rows["naive loop: PCS order 1"]["per_configuration_us"]
+    for row in batches:
+        assert row["ratio_to_naive_loop"] == pytest.approx(row["per_configuration_us"] / naive_us, rel=1e-12)
