@@ -131,8 +131,9 @@ def test_a_lab_robot_file_is_calibrated_back_from_its_measurements():
     offset = np.array([0.04, 0.0, 0.0, 0.0])
     model = synthetic.SETTINGS.build_model(truth)
     solutions = [model.solve(cc.Actuation.from_q(q + offset)) for q in Q]
-    # only shapes the model certifies are measurements: 22 of the 24 here (a cold solve from zeros
-    # lands on a refuted root, UNSTABLE; another's rotation ramp meets a snap, BRANCH_CHANGED)
+    # only shapes the model certifies are measurements: 23 of the 24 here (a cold solve from zeros
+    # lands on a refuted root, UNSTABLE; with fast_newton alone in the unloaded solve,
+    # corrector_broyden_iterations=0, another's rotation ramp met a snap, BRANCH_CHANGED: 22)
     kept = np.array([s.converged for s in solutions])
     assert kept.sum() >= 20
     Q, tips = Q[kept], np.array([s.tip_position for s, k in zip(solutions, kept) if k])
