@@ -106,14 +106,20 @@ def _start_root(generated: GeneratedModel, where: WalkRobot) -> np.ndarray:
     return solution.unknowns
 
 
+def _walk_records(generated: GeneratedModel, where: WalkRobot, walk: np.ndarray) -> list[dict]:
+    """The warm step's input rows along ``walk``: each step's q, the robot's loads and design, the
+    walk's start root as z0 and J0 = 0 (the harness carries z and J from there)."""
+    model = generated.model
+    _, w, p = model.encode(Actuation.from_q(walk[0]), where.loads)
+    n_z, z = model.n_unknowns, _start_root(generated, where)
+    return [{"q": q, "w": w, "p": p, "z0": z, "J0": np.zeros((n_z, n_z))} for q in walk]
+
+
 def c_tail(harness: Path, generated: GeneratedModel, where: WalkRobot, walk: np.ndarray, clock: str = "wall") -> dict:
     """The C warm step along ``walk`` in the harness (carrygood mode: z and J from the latest
     converged step, as a controller keeps its last good state after a miss), per-step times on ``clock``
     (wall: CLOCK_MONOTONIC, preemption included; cpu: the thread's CPU time, the step's own work)."""
-    model = generated.model
-    q0, w, p = model.encode(Actuation.from_q(walk[0]), where.loads)
-    n_z, z = model.n_unknowns, _start_root(generated, where)
-    rows = [{"q": q, "w": w, "p": p, "z0": z, "J0": np.zeros((n_z, n_z))} for q in walk]
+    rows = _walk_records(generated, where, walk)
     load = os.getloadavg()
     stats, out = run_harness(harness, generated, "warm_step", records(generated, "warm_step", rows), "carrygood", 1,
                              clock, with_times=True)
@@ -129,12 +135,9 @@ def floor_tail(harness: Path, generated: GeneratedModel, where: WalkRobot, walk:
     """The machine's own tail: ``<name>_graph`` (one residual evaluation, the same operations on
     every call) at the walk's roots, timed per call in the harness on ``clock``. A warm step's
     tail ratios cannot be smaller than this constant workload's, whatever the step does."""
-    model = generated.model
-    q0, w, p = model.encode(Actuation.from_q(walk[0]), where.loads)
-    n_z, z = model.n_unknowns, _start_root(generated, where)
-    rows = [{"q": q, "w": w, "p": p, "z0": z, "J0": np.zeros((n_z, n_z))} for q in walk]
+    rows = _walk_records(generated, where, walk)
     _, out = run_harness(harness, generated, "warm_step", records(generated, "warm_step", rows), "carrygood", 1)
-    at_roots = [{"z": out["z"][k], "q": q, "w": w, "p": p} for k, q in enumerate(walk)]
+    at_roots = [{"z": out["z"][k], "q": row["q"], "w": row["w"], "p": row["p"]} for k, row in enumerate(rows)]
     load = os.getloadavg()
     stats, _ = run_harness(harness, generated, "graph", records(generated, "graph", at_roots), "fixed", 1, clock,
                            with_times=True)

@@ -1,5 +1,6 @@
 """Broyden's method in the generated solve: residual-only steps from a given inverse Jacobian,
-updated by rank one, with fast_newton behind it for what it cannot converge (``quasi_newton``).
+updated by rank one, with fast_newton behind it for what it cannot converge (``quasi_newton``; from the exact Jacobian
+at the start: ``quasi_newton_from_start``).
 
 Why: a fast_newton iteration evaluates the Jacobian (5-9 residuals, docs/benchmark.md); where the
 policy already holds the Jacobian at a nearby point (the load ramp's last accepted root, whose
@@ -16,7 +17,8 @@ import casadi as ca
 
 from ..models.base import ShapeModel
 from ..numerics.convergence import symbolic_is_converged, symbolic_residual_norm
-from .pieces import short_circuit
+from .det_sign import dense_inverse
+from .pieces import rootfinder, short_circuit
 from .settings import CodegenSettings
 
 
@@ -96,18 +98,18 @@ def quasi_newton(model: ShapeModel, settings: CodegenSettings, newton: ca.Functi
     return cache[key]
 
 
-def newton_unless_root(model: ShapeModel, settings: CodegenSettings, newton: ca.Function) -> ca.Function:
-    """``solve(z0, q, w, p) -> z``: z0 itself if max|r(z0)| <= tolerance (one residual
-    evaluation), else the rootfinder ``newton`` from z0 (short-circuit). fast_newton's first
-    iteration evaluates the Jacobian before it tests the residual; at a start that is already a
-    root (the load ramp's end, whose last stage converged at the full load) that Jacobian is waste."""
+def quasi_newton_from_start(model: ShapeModel, settings: CodegenSettings, newton: ca.Function) -> ca.Function:
+    """``solve(z0, q, w, p) -> z``: ``quasi_newton`` from z0 with the exact inverse Jacobian there
+    (one Jacobian evaluation, the rootfinder's own); ``newton`` alone with
+    ``corrector_broyden_iterations = 0`` (no Jacobian computed for it)."""
     inputs = [ca.MX.sym(n, model.graph.sparsity_in(k)) for k, n in enumerate(("z0", "q", "w", "p"))]
     z0, q, w, p = inputs
-    root = is_root(model, settings, z0, q, w, p)
-    name = newton.name() + "_unless_root"
-    switch = short_circuit((name + "_switch", name + "_newton", name + "_kept"), inputs, [newton(z0, q, w, p)], [z0],
-                           "root")
-    return ca.Function(name, inputs, [switch(root, *inputs, z0)])
+    name = newton.name() + "_from_start"
+    if not settings.corrector_broyden_iterations:
+        return ca.Function(name, inputs, [newton(z0, q, w, p)])
+    jacobian = rootfinder(model, settings).get_function("jac_g_x")(z0, q, w, p)[0]
+    inverse = dense_inverse(model.name, model.n_unknowns)(jacobian)
+    return ca.Function(name, inputs, [quasi_newton(model, settings, newton)(z0, inverse, q, w, p)])
 
 
 def is_root(model: ShapeModel, settings: CodegenSettings, z, q, w, p):

@@ -12,8 +12,7 @@ import casadi as ca
 from ..models.base import ShapeModel
 from ..numerics.status import SolveStatus
 from .pieces import _judged, _snapped, _unloaded, rootfinder, short_circuit, solve_inputs
-from .broyden import is_root, newton_unless_root, quasi_newton
-from .det_sign import dense_inverse
+from .broyden import is_root, quasi_newton_from_start
 from .ramp import ramp_function, root_test
 from .settings import CodegenSettings
 
@@ -32,13 +31,8 @@ def _unloaded_root(model: ShapeModel, settings: CodegenSettings, z0, q, w_free, 
     (short-circuit: only a failed unloaded solve pays). Returns (z, converged, rootfinder calls,
     whether the rotation ramp ran)."""
     solve = rootfinder(model, settings)
-    jacobian_and_residual = solve.get_function("jac_g_x")
     # Broyden from zeros on the Jacobian there: 4-6 residuals against 3-4 Newton iterations' Jacobians
-    if settings.corrector_broyden_iterations:
-        inverse0 = dense_inverse(model.name, model.n_unknowns)(jacobian_and_residual(z0, q, w_free, p)[0])
-    else:
-        inverse0 = ca.DM.zeros(model.n_unknowns, model.n_unknowns)
-    z_free = quasi_newton(model, settings, solve)(z0, inverse0, q, w_free, p)
+    z_free = quasi_newton_from_start(model, settings, solve)(z0, q, w_free, p)
     # the convergence flag alone: the ramp's start evaluates the Jacobian there anyway (det sign, tangent)
     free_ok = is_root(model, settings, z_free, q, w_free, p)
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w_free.sparsity()),
@@ -82,7 +76,7 @@ def _snap(model: ShapeModel, settings: CodegenSettings, ramp: ca.Function, z_fol
         ok, sign, _ = root_test(test, settings.tolerance, z_try, q, w_snap, p)
         good = ca.logic_and(ca.logic_not(landed), ca.logic_and(ok, sign == model.reference_det_sign))
         z_land, landed, calls = ca.if_else(good, z_try, z_land), ca.logic_or(landed, good), calls + 1
-    z_end, reached, stages, _, _, _, _, sign = ramp(z_land, q, q, w_snap, w1, p)
+    z_end, reached, stages, _, _, _, sign = ramp(z_land, q, q, w_snap, w1, p)
     return (ca.if_else(landed, z_end, z_fold), ca.logic_and(landed, reached), calls + ca.if_else(landed, stages, 0),
             sign)
 
@@ -103,7 +97,7 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     inputs = [ca.MX.sym("z", z0.sparsity()), ca.MX.sym("q", q.sparsity()), ca.MX.sym("w", w.sparsity()),
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
-    z_end, reached, solves, t_end, tangent, folded, _, sign = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
+    z_end, reached, solves, t_end, tangent, folded, sign = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
     outputs = [z_end, reached, solves, ca.MX(float("nan")), sign]
     if settings.after_fold == "snap":  # only a ramp stopped by a fold (not by its stage budget) snaps
         fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
@@ -124,17 +118,19 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
-    """``_ramped`` on the model itself, then fast_newton at the full load unless the ramp's end is
-    already a root there (``newton_unless_root``): ``_judged`` outputs,
+    """``_ramped`` on the model itself, then fast_newton at the full load unless the ramp reached it
+    (its last stage's root test was at exactly (q, w): the end is a root there): ``_judged`` outputs,
     BRANCH_CHANGED where the unloaded solve or the ramp failed (SNAPPED where it snapped), then
     the rootfinder calls, whether the rotation ramp ran and the fold's load fraction."""
     z_end, reached, solves, rotated, fold, sign = _ramped(model, settings, z0, q, w, p)
-    z = newton_unless_root(model, settings, rootfinder(model, settings))(z_end, q, w, p)
-    # a ramp that reached the full load ends with a root test at exactly (z_end, q, w): where the
-    # final solve kept z_end, its det sign is the ramp's and the judgement needs no Jacobian
-    kept = ca.logic_and(reached, ca.norm_inf(z - z_end) == 0)
+    # a ramp that reached the full load ended with a root test at exactly (z_end, q, w): z_end is
+    # the root, its det sign the ramp's, and neither fast_newton nor the judgement needs a Jacobian
+    inputs = solve_inputs(model.graph)
+    names = (model.name + "_final_switch", model.name + "_final_newton", model.name + "_final_kept")
+    final = short_circuit(names, inputs, [rootfinder(model, settings)(*inputs)], [inputs[0]], "reached")
+    z = final(reached, z_end, q, w, p, z_end)
     judged = _judged(model, settings, z, q, w, p, ramp_failed=ca.logic_not(reached), snapped=_snapped(fold),
-                     known_sign=(kept, sign))
+                     known_sign=(reached, sign))
     return [*judged, solves + 1, rotated, fold]
 
 
@@ -151,14 +147,9 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
     z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _ = _ramped(twin, settings, z0, q, w, p)
-    polish = quasi_newton(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
     # Broyden from the model's Jacobian at the twin's root: one Jacobian, not one per Newton iteration
-    if settings.corrector_broyden_iterations:
-        jacobian = rootfinder(model, settings).get_function("jac_g_x")(z_coarse, q, w, p)[0]
-        inverse = dense_inverse(model.name, model.n_unknowns)(jacobian)
-    else:
-        inverse = ca.DM.zeros(model.n_unknowns, model.n_unknowns)
-    polished = _judged(model, settings, polish(z_coarse, inverse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
+    polish = quasi_newton_from_start(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
+    polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
                        snapped=_snapped(twin_fold))
     moved = ca.norm_inf(polished[0] - z_coarse)
     status = polished[-1]

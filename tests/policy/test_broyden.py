@@ -1,6 +1,6 @@
 """Broyden's method in the generated solve (``policy.broyden``): it reaches fast_newton's root,
-a miss falls back to fast_newton, a start that is a root costs no Newton, and the cold solve
-finds the same roots and statuses with it as without it."""
+a miss falls back to fast_newton, its form from the exact Jacobian at the start, and the cold
+solve finds the same roots and statuses with it as without it."""
 
 import casadi as ca
 import numpy as np
@@ -9,7 +9,7 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.codegen import CodegenSettings
 from ctr_casadi.numerics.convergence import is_converged, residual_norm
-from ctr_casadi.policy.broyden import broyden_function, newton_unless_root, quasi_newton
+from ctr_casadi.policy.broyden import broyden_function, quasi_newton, quasi_newton_from_start
 from ctr_casadi.policy.pieces import _unloaded, rootfinder
 from ctr_casadi.policy.solve import solve_functions
 
@@ -61,16 +61,18 @@ def test_a_broyden_miss_falls_back_to_fast_newton(model, stage):
     np.testing.assert_array_equal(solved, np.asarray(newton(z_free, q, w, p)).ravel())
 
 
-def test_newton_unless_root_keeps_a_root_and_solves_elsewhere(model, stage):
-    # what it returns is fast_newton's (which also keeps a root); what it saves there, the
-    # Jacobian fast_newton evaluates before its first test, is a cost: measured, not asserted
+def test_quasi_newton_from_the_start_is_broyden_on_the_jacobian_there(model, stage):
+    # the unloaded solve's and the polish's form: the exact Jacobian at z0, then Broyden; with
+    # corrector_broyden_iterations=0 fast_newton alone, exactly
     z_free, jacobian, q, w, p = stage
-    settings = CodegenSettings()
-    newton = rootfinder(model, settings)
-    solve = newton_unless_root(model, settings, newton)
-    root = np.asarray(newton(z_free, q, w, p)).ravel()
-    np.testing.assert_array_equal(np.asarray(solve(root, q, w, p)).ravel(), root)
-    np.testing.assert_array_equal(np.asarray(solve(z_free, q, w, p)).ravel(), root)
+    newton = rootfinder(model, CodegenSettings())
+    solved = np.asarray(quasi_newton_from_start(model, CodegenSettings(), newton)(z_free, q, w, p)).ravel()
+    z, converged = broyden_function(model, CodegenSettings())(z_free, np.linalg.inv(jacobian), q, w, p)
+    assert float(converged) == 1.0
+    np.testing.assert_allclose(solved, np.asarray(z).ravel(), rtol=0, atol=1e-10)
+    assert not np.array_equal(solved, np.asarray(newton(z_free, q, w, p)).ravel())
+    alone = quasi_newton_from_start(model, CodegenSettings(corrector_broyden_iterations=0), newton)
+    np.testing.assert_array_equal(np.asarray(alone(z_free, q, w, p)).ravel(), np.asarray(newton(z_free, q, w, p)).ravel())
 
 
 def test_a_non_finite_step_stops_broyden_unconverged(model, stage):
