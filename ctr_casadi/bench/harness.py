@@ -34,7 +34,7 @@ def records(generated: GeneratedModel, role: str, rows: list[dict]) -> list[np.n
 def run_raw(harness: Path, library: Path, symbol: str, inputs: list[np.ndarray], mode: str, repeats: int,
             n_out: int, clock: str = "wall", with_times: bool = False) -> tuple[dict, np.ndarray]:
     """Time the C function ``symbol`` of ``library`` over the records ``inputs`` in ``mode`` (cold,
-    warm, fixed, carry, carry2, carry3, carrygood: see the harness source) with the ``clock`` (``wall``: CLOCK_MONOTONIC,
+    warm, fixed, carry, carry2, carry3, carry4, carrygood: see the harness source) with the ``clock`` (``wall``: CLOCK_MONOTONIC,
     ``cpu``: the thread's CPU time); returns (stats: median_us, mean_us, min_us, p99_us, p999_us,
     max_us, calls, converged, records, and with ``with_times`` "times_us", every call's time in
     call order; the outputs of the last repetition, one row of ``n_out`` values per record)."""

@@ -1,7 +1,7 @@
 """A controller's worst case: the latency tail of the warm step over random actuator walks.
 
     python -m ctr_casadi.bench.tail [--quick] [--steps 100000] [--models LABEL ...]
-        [--robots LABEL ...] [--no-python] [--build-dir DIR] [--output FILE]
+        [--robots LABEL ...] [--no-python] [--costs-only] [--build-dir DIR] [--output FILE]
 
 For each robot of ``walks.walk_robots`` (Table 2 and Table 5, under load) and each model of
 ``TAIL_MODELS`` it times, per step, over one random actuator walk (``walks.random_walk``):
@@ -21,8 +21,9 @@ Each row gives p50, p99, p99.9 and max, their ratios to the median, which stage 
 p99 and the slowest step took (0 chord, 1 fresh Jacobian, 2 full solve), and the residual and
 Jacobian evaluations per step (from each step's stage and chord steps). ``costs`` adds, per model
 on the benchmark's 200-step path, the C cost of one residual and of one Jacobian evaluation and the
-warm step's ratio to them, with the carried z (carry) and with a linear extrapolation of z from the
-two previous steps (carry2). Timings are reported, never asserted.
+warm step's ratio to them, with the carried z (carry) and with z extrapolated from the previous
+steps by the caller (carry2 / carry3 / carry4: linearly, quadratically, cubically).
+``--costs-only`` runs that table alone (a minute). Timings are reported, never asserted.
 """
 
 from __future__ import annotations
@@ -49,9 +50,9 @@ from .walks import WalkRobot, WalkSettings, random_walk, walk_robots
 TAIL_MODELS = ("PCS o2, 5 pcs, 0 slots", "Cosserat, 12 steps, 0 slots")
 #: ``--quick``: one model, a short walk.
 QUICK_WALK = WalkSettings(steps=2000)
-#: The guesses of the cost table (the harness's modes): the previous z, its linear and its
-#: quadratic extrapolation from the previous steps.
-PREDICTORS = ("carry", "carry2", "carry3")
+#: The guesses of the cost table (the harness's modes): the previous z, its linear, quadratic and
+#: cubic extrapolation from the previous steps.
+PREDICTORS = ("carry", "carry2", "carry3", "carry4")
 #: The library variants of a model: the default one and the bounded warm step.
 VARIANTS = {"default": {}, "bounded": {"warm_step_full_solve": False}}
 
@@ -171,7 +172,7 @@ def python_tail(generated: GeneratedModel, where: WalkRobot, walk: np.ndarray) -
 def costs(harness: Path, generated: GeneratedModel, steps: int = 200, repeats: int = 5) -> dict:
     """On the benchmark's path (Table 2, Table 3 forces): the C cost [us, median] of one residual
     (``<name>_graph``) and one Jacobian (``<name>_shooting_jacobian``) at the path's roots, and the
-    warm step's median and residuals per step in carry and carry2 mode."""
+    warm step's median and residuals per step in each mode of ``PREDICTORS``."""
     from ..description import presets
     model, loads = generated.model, presets.table3_loads()
     inputs = [dict(zip("qwp", model.encode(a, loads))) for a in actuation_path(steps)]
@@ -231,15 +232,30 @@ def tail_table(rows: list[dict], cost_rows: list[dict], walk: WalkSettings, cost
              "|---|---|---|" + "---|" * len(TAIL_COLUMNS)]
     lines += [f"| {r['robot']} | {r['model']} | {r['runner']} | "
               + " | ".join(_format(r, k, f) for k, f in TAIL_COLUMNS) + " |" for r in rows]
-    if cost_rows:
-        lines += ["", f"Evaluation costs on the benchmark's {cost_steps}-step path (Table 2, Table 3 forces), C "
-                  "harness medians [us]; carry: z and J carried; carry2 / carry3: z extrapolated linearly / "
-                  "quadratically from the previous steps (by the caller, here the harness: no change to the "
-                  "generated step).", "",
-                  "| model | " + " | ".join(k for k, _ in COST_COLUMNS) + " |", "|---|" + "---|" * len(COST_COLUMNS)]
-        lines += [f"| {r['model']} | " + " | ".join(_format(r, k, f) for k, f in COST_COLUMNS) + " |"
-                  for r in cost_rows]
+    text = "\n".join(lines) + "\n"
+    return text + ("\n" + cost_table(cost_rows, cost_steps) if cost_rows else "")
+
+
+def cost_table(cost_rows: list[dict], cost_steps: int = 200) -> str:
+    """The cost table: one row per model (``costs``)."""
+    lines = [f"Evaluation costs on the benchmark's {cost_steps}-step path (Table 2, Table 3 forces), C "
+             "harness medians [us]; carry: z and J carried; carry2 / carry3 / carry4: z extrapolated linearly / "
+             "quadratically / cubically from the previous steps (by the caller, here the harness: no change to "
+             "the generated step).", "",
+             "| model | " + " | ".join(k for k, _ in COST_COLUMNS) + " |", "|---|" + "---|" * len(COST_COLUMNS)]
+    lines += [f"| {r['model']} | " + " | ".join(_format(r, k, f) for k, f in COST_COLUMNS) + " |" for r in cost_rows]
     return "\n".join(lines) + "\n"
+
+
+def run_costs(harness: Path, build_dir: Path, cases: dict, cost_path=(200, 5)) -> list[dict]:
+    """The cost rows alone (``costs`` of each model's default library on the Table 2 robot)."""
+    robot = next(where.robot for where in walk_robots() if where.label == "Table 2")
+    rows = []
+    for label, make in cases.items():
+        print(f"costs: {label} ...", flush=True)
+        generated = libraries(make(robot), label, build_dir, ("default",))["default"]
+        rows.append({"model": label, **costs(harness, generated, *cost_path)})
+    return rows
 
 
 def run_tail(harness: Path, build_dir: Path, walk_settings: WalkSettings, cases: dict | None = None, robots=None,
@@ -284,6 +300,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="model labels (default: " + ", ".join(repr(m) for m in TAIL_MODELS) + ")")
     parser.add_argument("--robots", nargs="+", default=None, metavar="LABEL", choices=["Table 2", "Table 5"])
     parser.add_argument("--no-python", action="store_true", help="skip the model.solve rows")
+    parser.add_argument("--costs-only", action="store_true", help="only the cost table (no walks)")
     parser.add_argument("--build-dir", type=Path, default=None, help="libraries (default: the build cache)")
     parser.add_argument("--output", type=Path, default=None, help="Markdown file (default <build dir>/tail.md)")
     return parser
@@ -302,8 +319,11 @@ def main(argv=None) -> str:
     build_dir = args.build_dir or default_build_dir()
     harness = compile_harness(build_dir, CodegenSettings().resolved_compiler())
     cases = {label: MODEL_CASES[label] for label in models}
-    text = "## Latency tail\n\n" + tail_table(*run_tail(harness, build_dir, walk, cases, args.robots,
-                                                         not args.no_python), walk)
+    if args.costs_only:
+        text = "## Evaluation costs\n\n" + cost_table(run_costs(harness, build_dir, cases))
+    else:
+        text = "## Latency tail\n\n" + tail_table(*run_tail(harness, build_dir, walk, cases, args.robots,
+                                                             not args.no_python), walk)
     print(text)
     output = args.output or build_dir / "tail.md"
     output.parent.mkdir(parents=True, exist_ok=True)

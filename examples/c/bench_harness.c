@@ -17,6 +17,8 @@
  *         z0 = 2 z_{k-1} - z_{k-2} (from record 2 on; record 1 uses z_0);
  *   carry3 the same, extrapolated quadratically from the three previous calls,
  *         z0 = 3 z_{k-1} - 3 z_{k-2} + z_{k-3} (from record 3 on; before, as carry2);
+ *   carry4 the same, extrapolated cubically from the four previous calls,
+ *         z0 = 4 z_{k-1} - 6 z_{k-2} + 4 z_{k-3} - z_{k-4} (from record 4 on; before, as carry3);
  *   carrygood as carry, but (z0, J0) come from the latest call that converged (a controller that
  *         keeps its last good state after a miss); before any converged, from the record.
  * The path is run REPEATS times; each call is timed with CLOCK_MONOTONIC ("wall", the default) or
@@ -75,14 +77,15 @@ static long rank(long n, double q) {
 
 int main(int argc, char **argv) {
   if (argc < 7 || argc > 9 || (argc >= 8 && strcmp(argv[7], "wall") != 0 && strcmp(argv[7], "cpu") != 0)) {
-    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed|carry|carry2|carry3|carrygood INPUT.bin OUTPUT.bin REPEATS "
+    fprintf(stderr, "usage: %s LIB.so FUNCTION cold|warm|fixed|carry|carry2|carry3|carry4|carrygood INPUT.bin OUTPUT.bin REPEATS "
             "[wall|cpu [TIMES.bin]]\n", argv[0]);
     return 2;
   }
   clockid_t clock = argc >= 8 && strcmp(argv[7], "cpu") == 0 ? CLOCK_THREAD_CPUTIME_ID : CLOCK_MONOTONIC;
   const char *fname = argv[2], *mode = argv[3];
   int warm = strcmp(mode, "warm") == 0, repeats = atoi(argv[6]);
-  int extrapolate = strcmp(mode, "carry2") == 0 ? 1 : strcmp(mode, "carry3") == 0 ? 2 : 0;
+  /* the degree of the polynomial extrapolation of z0 (0: the previous z itself) */
+  int extrapolate = strcmp(mode, "carry2") == 0 ? 1 : strcmp(mode, "carry3") == 0 ? 2 : strcmp(mode, "carry4") == 0 ? 3 : 0;
   int keep_good = strcmp(mode, "carrygood") == 0;
   int carry = strcmp(mode, "carry") == 0 || extrapolate || keep_good;
   void *lib = dlopen(argv[1], RTLD_NOW);
@@ -140,7 +143,13 @@ int main(int argc, char **argv) {
       }
       if (carry && k > 0 && (!keep_good || good >= 0)) {
         const double *previous = output + (keep_good ? good : k - 1) * out_size;
-        if (extrapolate == 2 && k > 2) {
+        if (extrapolate == 3 && k > 3) {
+          const double *before = output + (k - 2) * out_size, *second = output + (k - 3) * out_size,
+                       *first = output + (k - 4) * out_size;
+          for (casadi_int i = 0; i < n_z; ++i)
+            guess[i] = 4.0 * previous[out_off[0] + i] - 6.0 * before[out_off[0] + i] + 4.0 * second[out_off[0] + i]
+                       - first[out_off[0] + i];
+        } else if (extrapolate >= 2 && k > 2) {
           const double *before = output + (k - 2) * out_size, *first = output + (k - 3) * out_size;
           for (casadi_int i = 0; i < n_z; ++i)
             guess[i] = 3.0 * previous[out_off[0] + i] - 3.0 * before[out_off[0] + i] + first[out_off[0] + i];
