@@ -81,13 +81,28 @@ def _snap(model: ShapeModel, settings: CodegenSettings, ramp: ca.Function, z_fol
             sign)
 
 
+def unrejected_stages(settings: CodegenSettings) -> int:
+    """Stage attempts of a load ramp from t = 0 that no stage rejected: the step schedule of
+    ``policy.ramp`` (first step 1 / ``continuation_steps``, then 1.5 times the last, capped at
+    what is left), with the same floating-point operations as the generated ramp."""
+    t, dt, stages = 0.0, 1.0 / settings.continuation_steps, 0
+    while t < 1:
+        t, stages = min(1.0, t + dt), stages + 1
+        if t < 1:
+            dt = min(1.5 * dt, 1 - t)
+    return stages
+
+
 def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     """The unloaded robot's root (``_unloaded_root``), then the adaptive load ramp
     (``codegen.ramp``) from it if it converged (short-circuit); with ``after_fold="snap"``, a ramp
     that meets a fold goes on by ``_snap`` (short-circuit). Returns (z at the end of the ramp,
     reached: the unloaded solve converged and the ramp got to the full load, rootfinder calls:
     the unloaded solves and the ramps' stage solves, whether the rotation ramp ran, the fold's
-    load fraction: nan without a snap, the det sign at the end where reached: the last ramp's)."""
+    load fraction: nan without a snap, the det sign at the end where reached: the last ramp's,
+    the load ramp's extra stage attempts: how many more than ``unrejected_stages`` it took to
+    reach the full load without a snap (inf where it did not, or the unloaded root needed the
+    rotation ramp))."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
     corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
@@ -98,7 +113,8 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
     z_end, reached, solves, t_end, tangent, folded, sign = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
-    outputs = [z_end, reached, solves, ca.MX(float("nan")), sign]
+    extra = ca.if_else(reached, solves - unrejected_stages(settings), ca.inf)
+    outputs = [z_end, reached, solves, ca.MX(float("nan")), sign, extra]
     if settings.after_fold == "snap":  # only a ramp stopped by a fold (not by its stage budget) snaps
         fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
                 ca.MX.sym("solves")]
@@ -106,15 +122,16 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
         names = (model.name + "_snap_switch", model.name + "_snap_run", model.name + "_snap_skip")
         # the fold's load fraction only where the snap landed and reached the full load
         run = [snapped[0], snapped[1], fold[3] + snapped[2], ca.if_else(snapped[1], fold[1], float("nan")),
-               snapped[3]]
+               snapped[3], ca.MX(ca.inf)]
         switch = short_circuit(names, [*inputs, *fold], run, outputs, "ramped")
         outputs = list(switch(ca.logic_not(folded), *inputs, z_end, t_end, tangent, solves, *outputs))
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
-    switch = short_circuit(names, inputs, outputs, [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan")), ca.MX(0)],
-                           "start")
-    z_end, reached, solves, fold, sign = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0),
-                                                ca.MX(float("nan")), ca.MX(0))
-    return z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold, sign
+    switch = short_circuit(names, inputs, outputs,
+                           [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan")), ca.MX(0), ca.MX(ca.inf)], "start")
+    z_end, reached, solves, fold, sign, extra = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0),
+                                                       ca.MX(0), ca.MX(float("nan")), ca.MX(0), ca.MX(ca.inf))
+    return (z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold, sign,
+            ca.if_else(rotated, ca.inf, extra))
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -122,7 +139,7 @@ def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) ->
     (its last stage's root test was at exactly (q, w): the end is a root there): ``_judged`` outputs,
     BRANCH_CHANGED where the unloaded solve or the ramp failed (SNAPPED where it snapped), then
     the rootfinder calls, whether the rotation ramp ran and the fold's load fraction."""
-    z_end, reached, solves, rotated, fold, sign = _ramped(model, settings, z0, q, w, p)
+    z_end, reached, solves, rotated, fold, sign, _ = _ramped(model, settings, z0, q, w, p)
     # a ramp that reached the full load ended with a root test at exactly (z_end, q, w): z_end is
     # the root, its det sign the ramp's, and neither fast_newton nor the judgement needs a Jacobian
     inputs = solve_inputs(model.graph)
@@ -139,14 +156,16 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     ``settings.coarse_continuation``), ``_ramped`` on the twin and its root polished on the model
     by Broyden's method from the model's Jacobian there (then fast_newton of at most
     ``corrector_max_iter`` iterations if it missed). The ramp on the model itself
-    then runs only if the polish does not count: not CONVERGED (the det sign included), or
-    farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root
-    (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
+    then runs only if the polish does not count: not CONVERGED (the det sign included),
+    farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root, or after a
+    twin solve that was not smooth (its rotation ramp ran, or its load ramp took more than
+    ``twin_max_extra_stages`` extra stage attempts or snapped) (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
     and whether a rotation ramp ran."""
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
-    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _ = _ramped(twin, settings, z0, q, w, p)
+    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _, twin_extra = _ramped(
+        twin, settings, z0, q, w, p)
     # Broyden from the model's Jacobian at the twin's root: one Jacobian, not one per Newton iteration
     polish = quasi_newton_from_start(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
     polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
@@ -155,6 +174,9 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     status = polished[-1]
     counts = ca.logic_and(ca.logic_or(status == int(SolveStatus.CONVERGED), status == int(SolveStatus.SNAPPED)),
                           moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_coarse)))
+    # a twin's ramp that rejected stage after stage met a sharp turn of its load path (a
+    # near-fork, a fold), where the two grids may take different sides (twin_max_extra_stages)
+    counts = ca.logic_and(counts, twin_extra <= settings.twin_max_extra_stages)
     inputs = solve_inputs(model.graph)
     names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
     *on_model, model_solves, model_rotated, model_fold = _ramp_on_model(model, settings, *inputs)

@@ -39,11 +39,29 @@ def _arguments(parser) -> None:
     parser.add_argument("--walk-steps", type=int, default=None, help="steps of each random walk (default 1000, quick 100)")
     parser.add_argument("--walk-check-every", type=int, default=None, help="cold-solve check every N walk steps (default 5, quick 10)")
     parser.add_argument("--workers", type=int, default=1, help="processes (1: in this one)")
-    parser.add_argument("--models", default="pcs,cosserat", help="comma-separated subset of pcs,cosserat")
+    parser.add_argument("--models", default="pcs,cosserat",
+                        help="comma-separated models: cosserat, pcs (order 2, 5 pieces), pcs-ORDERxPIECES (e.g. "
+                             "pcs-1x10), either PCS with -twin (coarse_twin=True)")
     parser.add_argument("--no-walks", action="store_true", help="skip the random actuator walks")
     parser.add_argument("--walks-only", action="store_true", help="only the random actuator walks")
     parser.add_argument("--summarize", type=Path, default=None,
                         help="no solves: the tables of a configurations CSV (e.g. a stopped run's configurations.partial.csv)")
+
+
+def pcs_label(label: str) -> tuple[int, int, bool]:
+    """(order, pieces per section, coarse twin) of a PCS model label: ``pcs`` (order 2, 5 pieces),
+    ``pcs-ORDERxPIECES`` (e.g. ``pcs-1x10``, the paper's scheme of Table 4), and either with
+    ``-twin`` (``coarse_twin=True``, opt-in)."""
+    parts = label.split("-")
+    twin = parts[-1] == "twin"
+    middle = parts[1:-1] if twin else parts[1:]
+    try:
+        if parts[0] != "pcs" or len(middle) > 1:
+            raise ValueError
+        order, pieces = (int(v) for v in middle[0].split("x")) if middle else (2, 5)
+    except ValueError:
+        raise SystemExit(f"a PCS model is pcs, pcs-ORDERxPIECES or either with -twin, got {label!r}") from None
+    return order, pieces, twin
 
 
 def model_pair(robot_label: str, model_label: str, cosserat_steps: int):
@@ -51,8 +69,9 @@ def model_pair(robot_label: str, model_label: str, cosserat_steps: int):
     key = (robot_label, model_label, cosserat_steps)
     if key not in _MODELS:
         robot = study_robots()[robot_label].robot
-        if model_label == "pcs":
-            model = cc.PCSModel(robot, pieces_per_section=5, order=2, point_force_slots=0)
+        if model_label.startswith("pcs"):
+            order, pieces, twin = pcs_label(model_label)
+            model = cc.PCSModel(robot, pieces_per_section=pieces, order=order, point_force_slots=0, coarse_twin=twin)
         else:
             model = cc.CosseratModel(robot, steps_per_segment=cosserat_steps, point_force_slots=0)
         _MODELS[key] = (model, cc.codegen.generate(model, with_jacobians=False))
@@ -161,9 +180,13 @@ def main(argv=None) -> dict:
     if args.quick and args.cosserat_steps == 40:
         args.cosserat_steps = 10
     wanted = [m.strip() for m in args.models.split(",") if m.strip()]
-    if not wanted or set(wanted) - {"pcs", "cosserat"}:
-        raise SystemExit(f"--models must be a comma-separated subset of pcs,cosserat, got {args.models!r}")
-    counts = {m: count if m == "pcs" else cosserat for m in wanted}
+    if not wanted or any(m != "cosserat" and not m.startswith("pcs") for m in wanted):
+        raise SystemExit(f"--models must be comma-separated cosserat or PCS models (pcs, pcs-1x10, pcs-twin, ...), "
+                         f"got {args.models!r}")
+    for label in wanted:
+        if label != "cosserat":
+            pcs_label(label)
+    counts = {m: cosserat if m == "cosserat" else count for m in wanted}
     if args.summarize is not None:
         rows = rows_from_csv(args.summarize)
     else:

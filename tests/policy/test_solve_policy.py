@@ -11,6 +11,7 @@ import pytest
 import ctr_casadi as cc
 from ctr_casadi.cli import main
 from ctr_casadi.codegen.backend import using, vm_library
+from ctr_casadi.policy.fallback import unrejected_stages
 from ctr_casadi.policy.pieces import _unloaded
 from ctr_casadi.policy.ramp import ramp_function
 
@@ -145,6 +146,25 @@ def test_the_coarse_twin_continuation_lands_on_the_models_own_root(table2, table
     # refused: the model's own ramp ran after the twin's ramp and polish (a cold heavy start skips
     # the direct solve, so own = its unloaded solve, stages and final solve)
     assert fallback.iterations == twin.iterations + own.iterations
+
+
+@pytest.mark.parametrize("steps, expected", [(1, 1), (2, 2), (4, 3), (5, 4), (10, 5)])
+def test_unrejected_stages_follow_the_ramps_schedule(table2, demo_actuation, steps, expected):
+    """``unrejected_stages`` (the base of ``twin_max_extra_stages``) is the stage count of a load
+    ramp that rejects nothing: 4 steps make t = 1/4, 5/8, 1. A light load on the generated ramp
+    takes exactly that many (were the schedules to drift apart, the twin's extra attempts would
+    be miscounted)."""
+    settings = cc.codegen.CodegenSettings(continuation_steps=steps)
+    assert unrejected_stages(settings) == expected
+    model = cc.CosseratModel(table2, steps_per_segment=4, point_force_slots=0)
+    newton = cc.codegen.rootfinder(model, settings)
+    ramp = ramp_function(model, settings, cc.codegen.rootfinder(model, settings, max_iter=settings.corrector_max_iter),
+                         newton.get_function("jac_g_x"))
+    q, w, p = model.encode(demo_actuation, cc.Loads(tip_forces={0: (0.0, 0.01, 0.0)}))
+    w_free = np.asarray(_unloaded(model, ca.DM(w))).ravel()
+    z_free = newton(np.zeros(model.n_unknowns), q, w_free, p)
+    _, reached, solves, *_ = ramp(z_free, q, q, w_free, w, p)
+    assert float(reached) == 1.0 and int(solves) == expected
 
 
 def test_the_solve_follows_the_models_current_settings(table2, table3_loads, demo_actuation):

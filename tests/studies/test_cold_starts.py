@@ -166,3 +166,28 @@ def test_generated_cold_solve_follows_the_load_path(index):
     assert checks.outcome(c, model, fine) == "ok"
     if not fine.decided:
         np.testing.assert_allclose(c.tip_position, python.tip_position, rtol=0, atol=1e-9)
+
+
+def test_a_twin_ramp_past_a_near_fork_does_not_count():
+    """Configuration 71 (Table 2, PCS order 2 / 5): the load path passes a near-fork at about 30 %
+    of the load (stability margin 0.07 on the model, 0.03 on its order 2 / 2 coarse twin), and the
+    twin takes the other side: its root, polished on the model, is a stable certified equilibrium
+    32 mm off the model's load path. Its ramp took 20 stage attempts more than a smooth one, so
+    under ``twin_max_extra_stages`` (4) the polish does not count and the model's own ramp
+    decides: on the path. Without the rule: OFF_PATH (what the cold-start study counted 3 of in
+    10 000 configurations)."""
+    robot = study_robots()["table2"]
+    actuation, _, loads = configurations(robot, 5000, seed=0)[71]
+    model, generated = run.model_pair("table2", "pcs", 40)
+    fine = checks.fine_load_path(model, generated, actuation, loads)
+    assert fine.decided
+
+    def twin_model(**settings):
+        return cc.PCSModel(robot.robot, pieces_per_section=5, order=2, point_force_slots=0, coarse_twin=True,
+                           settings=cc.SolverSettings(**settings))
+
+    with using("vm"):
+        guarded = twin_model().solve(actuation, loads)
+        unguarded = twin_model(twin_max_extra_stages=10 ** 6).solve(actuation, loads)
+    assert checks.outcome(guarded, model, fine) == "ok"
+    assert checks.outcome(unguarded, model, fine) == "OFF_PATH"
