@@ -64,6 +64,9 @@ class ShapeModel:
     #: unused point-force slots cost nothing. False only to measure what they cost (the benchmark's
     #: before/after rows, ``ctr_casadi.bench.error_cost``); set it on a subclass, before the graph is built.
     skip_empty_segments = True
+    #: As a coarse twin (``continuation_model``): the most extra stage attempts its load ramp may
+    #: take for its root to count (``SolverSettings.twin_max_extra_stages`` None); None: no limit.
+    twin_extra_stage_limit: int | None = None
     #: Backbone points per node interval in a Solution (``models.sampling``); the node spacing of
     #: a model decides how many a smooth drawing needs.
     default_samples_per_piece = 1

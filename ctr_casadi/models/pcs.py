@@ -145,10 +145,12 @@ class PCSModel(ShapeModel):
         check_nodes_per_segment("pieces_per_section", pieces_per_section)
         if not isinstance(coarse_twin, bool):
             raise ValueError(f"coarse_twin must be True or False, got {coarse_twin!r}")
-        # Opt-in: on cold-start study configuration 71 (tests/studies/test_cold_starts.py) the
-        # twin's load path (order 2, 2 pieces) meets its folds elsewhere than the model's, and the
-        # polish lands on another stable, certified equilibrium 30 mm off the load path; the
-        # Cosserat twin was checked on 5 000 such configurations, this one on 22.
+        # Opt-in. Where the load path turns sharply the twin (order 2, 2 pieces) and the model can
+        # take different sides (cold-start configuration 71, tests/studies/test_cold_starts.py).
+        # SolverSettings.twin_max_extra_stages refuses such twins: on 10 000 cold-start
+        # configurations of order 2 / 5 every outcome is then the model's own ramp's; of order
+        # 1 / 10 all but one (Table 5 #2482: the model's ramp meets a fold, BRANCH_CHANGED; the
+        # twin's ramp, one stage rejected, gets through and its polished root is CONVERGED).
         self.coarse_twin = coarse_twin
         if isinstance(order, bool) or order not in ORDERS:
             raise ValueError(f"order must be 1 (the paper's scheme), 2 (midpoint strain) or 4 (Gauss-point strains), "
@@ -354,6 +356,9 @@ class PCSContinuationModel(PCSModel):
     ``policy.fallback``.) It has no twin itself."""
 
     name = "pcs_continuation"
+    #: Where its load path turns sharply this twin and the model can take different sides
+    #: (``SolverSettings.twin_max_extra_stages``; studies/cold_starts/README.md).
+    twin_extra_stage_limit = 4
 
     def __init__(self, model: PCSModel):
         self.skip_empty_segments = model.skip_empty_segments  # read while the graph is built

@@ -7,6 +7,8 @@ that needs it pays for it.
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 
 from ..models.base import ShapeModel
@@ -158,14 +160,24 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     ``corrector_max_iter`` iterations if it missed). The ramp on the model itself
     then runs only if the polish does not count: not CONVERGED (the det sign included),
     farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root, or after a
-    twin solve that was not smooth (its rotation ramp ran, or its load ramp took more than
-    ``twin_max_extra_stages`` extra stage attempts or snapped) (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
+    twin solve that was not smooth, where the twin has an extra-stage limit (its rotation ramp
+    ran, or its load ramp needed more extra stage attempts than ``twin_max_extra_stages`` or the
+    twin's ``twin_extra_stage_limit`` allow, or snapped) (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
     and whether a rotation ramp ran."""
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
+    # the twin's ramp gets the budget a smooth ramp needs (unrejected_stages + the extra-stage
+    # limit): one that needs more would not count, so it stops there and the model's own ramp
+    # starts at once (a PCS twin ramp past a near-fork can take tens of attempts: 20 at #71)
+    limit = settings.twin_max_extra_stages if settings.twin_max_extra_stages is not None else twin.twin_extra_stage_limit
+    if limit is not None:
+        budget = min(unrejected_stages(settings) + limit, settings.max_continuation_solves)
+        twin_settings = dataclasses.replace(settings, max_continuation_solves=budget)
+    else:
+        twin_settings = settings
     z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _, twin_extra = _ramped(
-        twin, settings, z0, q, w, p)
+        twin, twin_settings, z0, q, w, p)
     # Broyden from the model's Jacobian at the twin's root: one Jacobian, not one per Newton iteration
     polish = quasi_newton_from_start(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
     polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
@@ -174,9 +186,10 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     status = polished[-1]
     counts = ca.logic_and(ca.logic_or(status == int(SolveStatus.CONVERGED), status == int(SolveStatus.SNAPPED)),
                           moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_coarse)))
-    # a twin's ramp that rejected stage after stage met a sharp turn of its load path (a
-    # near-fork, a fold), where the two grids may take different sides (twin_max_extra_stages)
-    counts = ca.logic_and(counts, twin_extra <= settings.twin_max_extra_stages)
+    if limit is not None:
+        # a twin's ramp that rejected stage after stage met a sharp turn of its load path (a
+        # near-fork, a fold), where the two grids may take different sides (twin_max_extra_stages)
+        counts = ca.logic_and(counts, twin_extra <= limit)
     inputs = solve_inputs(model.graph)
     names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
     *on_model, model_solves, model_rotated, model_fold = _ramp_on_model(model, settings, *inputs)
