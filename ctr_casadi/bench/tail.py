@@ -23,7 +23,8 @@ Jacobian evaluations per step (from each step's stage and chord steps). ``costs`
 on the benchmark's 200-step path, the C cost of one residual and of one Jacobian evaluation and the
 warm step's ratio to them, with the carried z (carry) and with z extrapolated from the previous
 steps by the caller (carry2 / carry3 / carry4: linearly, quadratically, cubically).
-``--costs-only`` runs that table alone (a minute). Timings are reported, never asserted.
+``--costs-only`` runs that table alone (a minute once the libraries are built). Timings are
+reported, never asserted.
 """
 
 from __future__ import annotations
@@ -300,7 +301,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="model labels (default: " + ", ".join(repr(m) for m in TAIL_MODELS) + ")")
     parser.add_argument("--robots", nargs="+", default=None, metavar="LABEL", choices=["Table 2", "Table 5"])
     parser.add_argument("--no-python", action="store_true", help="skip the model.solve rows")
-    parser.add_argument("--costs-only", action="store_true", help="only the cost table (no walks)")
+    parser.add_argument("--costs-only", action="store_true",
+                        help="only the cost table on the 200-step path (no walks: --steps, --robots and --no-python "
+                             "do not apply); written to <build dir>/costs.md unless --output")
     parser.add_argument("--build-dir", type=Path, default=None, help="libraries (default: the build cache)")
     parser.add_argument("--output", type=Path, default=None, help="Markdown file (default <build dir>/tail.md)")
     return parser
@@ -325,7 +328,7 @@ def main(argv=None) -> str:
         text = "## Latency tail\n\n" + tail_table(*run_tail(harness, build_dir, walk, cases, args.robots,
                                                              not args.no_python), walk)
     print(text)
-    output = args.output or build_dir / "tail.md"
+    output = args.output or build_dir / ("costs.md" if args.costs_only else "tail.md")
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_text(text)
     print(f"written to {output}")

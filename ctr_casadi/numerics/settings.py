@@ -71,7 +71,7 @@ class SolverSettings:
     """The polish of the coarse twin's root counts only if the twin's unloaded root needed no
     rotation ramp and its load ramp reached the full load without a snap in at most this many
     stage attempts more than a ramp that rejects nothing (``policy.fallback.unrejected_stages``:
-    3 at ``continuation_steps`` 4; one rejection costs at least 2): the twin's ramp gets that
+    3 at ``continuation_steps`` 4, where one rejection costs at least 2): the twin's ramp gets that
     many attempts and no more, the model's own ramp runs after one that ran out. None (default):
     the twin's own limit, ``ShapeModel.twin_extra_stage_limit`` (4 for the PCS twin, none for
     Cosserat's). A ramp that rejects stage after stage has met a sharp turn of its load path (a
@@ -79,7 +79,7 @@ class SolverSettings:
     on the PCS cold-start study (order 2 / 5, twin order 2 / 2, 10 000 configurations): without
     a limit 3 CONVERGED roots lay 10-32 mm off the model's load path and 6 configurations the
     model's ramp reports BRANCH_CHANGED got a root; their twin ramps took 7-30 extra attempts,
-    against 0 in 83 % of 300 others, 2 in 9 % and 4-5 in 3 %. The Cosserat twin (2 RK4 steps per
+    against 0 in 83 % of 300 others, 2 in 9 % and 4-5 in 3 % (a 5 falls back). The Cosserat twin (2 RK4 steps per
     segment) had none of either on 10 000 configurations without a limit, and a limit of 4 made
     its mean cold solve 1.6x slower (Table 4 configurations)."""
     chord_iterations: int = setting(0, count(0))

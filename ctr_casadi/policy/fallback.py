@@ -157,13 +157,14 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     """The fallback: ``_ramp_on_model``, or, with a coarse twin (``ShapeModel.continuation_model``,
     ``settings.coarse_continuation``), ``_ramped`` on the twin and its root polished on the model
     by Broyden's method from the model's Jacobian there (then fast_newton of at most
-    ``corrector_max_iter`` iterations if it missed). The ramp on the model itself
-    then runs only if the polish does not count: not CONVERGED (the det sign included),
-    farther than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root, or after a
-    twin solve that was not smooth, where the twin has an extra-stage limit (its rotation ramp
-    ran, or its load ramp needed more extra stage attempts than ``twin_max_extra_stages`` or the
-    twin's ``twin_extra_stage_limit`` allow, or snapped) (short-circuit). The last two outputs: the rootfinder calls of every ramp and polish that ran,
-    and whether a rotation ramp ran."""
+    ``corrector_max_iter`` iterations if it missed; ``_polish``). The ramp on the model itself
+    then runs only if the polish does not count: not CONVERGED (the det sign included), farther
+    than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root, or not run at all: the
+    twin's ramp fell short, or, where the twin has an extra-stage limit, its solve was not smooth
+    (its rotation ramp ran, its load ramp snapped or needed more extra stage attempts than
+    ``twin_max_extra_stages`` or the twin's ``twin_extra_stage_limit`` allow) (short-circuit).
+    The last two outputs: the rootfinder calls of every ramp and polish that ran, and whether a
+    rotation ramp ran."""
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
@@ -178,22 +179,37 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
         twin_settings = settings
     z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _, twin_extra = _ramped(
         twin, twin_settings, z0, q, w, p)
-    # Broyden from the model's Jacobian at the twin's root: one Jacobian, not one per Newton iteration
-    polish = quasi_newton_from_start(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
-    polished = _judged(model, settings, polish(z_coarse, q, w, p), q, w, p, ramp_failed=ca.logic_not(coarse_reached),
-                       snapped=_snapped(twin_fold))
-    moved = ca.norm_inf(polished[0] - z_coarse)
-    status = polished[-1]
-    counts = ca.logic_and(ca.logic_or(status == int(SolveStatus.CONVERGED), status == int(SolveStatus.SNAPPED)),
-                          moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_coarse)))
-    if limit is not None:
-        # a twin's ramp that rejected stage after stage met a sharp turn of its load path (a
-        # near-fork, a fold), where the two grids may take different sides (twin_max_extra_stages)
-        counts = ca.logic_and(counts, twin_extra <= limit)
+    # the polish only where it can count: the twin's ramp reached the full load (within its
+    # budget, where it has one); elsewhere the model's own ramp runs at once (short-circuit)
+    eligible = coarse_reached if limit is None else ca.logic_and(coarse_reached, twin_extra <= limit)
+    polished, counts = _polish(model, settings, eligible, z_coarse, q, w, p, twin_fold)
     inputs = solve_inputs(model.graph)
     names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
     *on_model, model_solves, model_rotated, model_fold = _ramp_on_model(model, settings, *inputs)
     switch = short_circuit(names, inputs, [*on_model, model_fold, model_solves, model_rotated], [*polished, twin_fold],
                            "twin", keep_extra=(ca.MX(0), ca.MX(0)))
     *judged, fold, model_solves, model_rotated = switch(counts, z0, q, w, p, *polished, twin_fold)
-    return [*judged, twin_solves + 1 + model_solves, ca.fmax(twin_rotated, model_rotated), fold]
+    return [*judged, twin_solves + eligible + model_solves, ca.fmax(twin_rotated, model_rotated), fold]
+
+
+def _polish(model: ShapeModel, settings: CodegenSettings, eligible, z_coarse, q, w, p, fold) -> tuple[list, ca.MX]:
+    """Where ``eligible``: the twin's root ``z_coarse`` polished on the model by Broyden's method
+    from the model's Jacobian there (one Jacobian, not one per Newton iteration; then
+    fast_newton of ``corrector_max_iter`` iterations if it missed), judged (SNAPPED where the
+    twin's ramp snapped, ``fold``), and whether it counts: CONVERGED or SNAPPED and no farther
+    than ``max_polish_distance`` (1 + max|z_coarse|) from the twin's root. Elsewhere nothing is
+    evaluated (short-circuit): NaN outputs that do not count. Returns (judged outputs, counts)."""
+    inputs = [ca.MX.sym("z_coarse", z_coarse.sparsity()), *(ca.MX.sym(n, v.sparsity()) for n, v in
+                                                               (("q", q), ("w", w), ("p", p))), ca.MX.sym("fold")]
+    z_s, q_s, w_s, p_s, fold_s = inputs
+    polish = quasi_newton_from_start(model, settings, rootfinder(model, settings, max_iter=settings.corrector_max_iter))
+    polished = _judged(model, settings, polish(z_s, q_s, w_s, p_s), q_s, w_s, p_s, snapped=_snapped(fold_s))
+    moved = ca.norm_inf(polished[0] - z_s)
+    status = polished[-1]
+    counts = ca.logic_and(ca.logic_or(status == int(SolveStatus.CONVERGED), status == int(SolveStatus.SNAPPED)),
+                          moved <= settings.max_polish_distance * (1 + ca.norm_inf(z_s)))
+    skipped = [ca.MX(ca.DM.nan(v.sparsity())) for v in polished] + [ca.MX(0)]
+    names = (model.name + "_polish_switch", model.name + "_polish_run", model.name + "_polish_skip")
+    switch = short_circuit(names, inputs, [*polished, counts], skipped, "polish")
+    *outputs, counts = switch(ca.logic_not(eligible), z_coarse, q, w, p, fold, *skipped)
+    return outputs, counts

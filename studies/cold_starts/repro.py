@@ -15,18 +15,20 @@ from ctr_casadi.codegen.backend import using
 
 from .checks import fine_load_path, outcome
 from .configurations import configurations, study_robots
-from .run import model_pair
+from .run import model_pair, pcs_label
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(prog="python -m studies.cold_starts.repro", description=__doc__.splitlines()[0])
     parser.add_argument("robot", choices=sorted(study_robots()))
-    parser.add_argument("model", choices=["pcs", "cosserat"])
+    parser.add_argument("model", help="cosserat, or a PCS label of the run: pcs, pcs-1x10, pcs-twin, ...")
     parser.add_argument("index", type=int)
     parser.add_argument("--count", type=int, default=5000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cosserat-steps", type=int, default=40)
     args = parser.parse_args(argv)
+    if args.model != "cosserat":
+        pcs_label(args.model)  # a bad label: one line and a non-zero exit
     actuation, case, loads = configurations(study_robots()[args.robot], max(args.count, args.index + 1), args.seed)[args.index]
     model, generated = model_pair(args.robot, args.model, args.cosserat_steps)
     with using("vm"):  # the Python solve, whatever CTR_CASADI_BACKEND says

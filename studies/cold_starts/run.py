@@ -59,8 +59,11 @@ def pcs_label(label: str) -> tuple[int, int, bool]:
         if parts[0] != "pcs" or len(middle) > 1:
             raise ValueError
         order, pieces = (int(v) for v in middle[0].split("x")) if middle else (2, 5)
+        if order not in (1, 2, 4) or pieces < 1:
+            raise ValueError
     except ValueError:
-        raise SystemExit(f"a PCS model is pcs, pcs-ORDERxPIECES or either with -twin, got {label!r}") from None
+        raise SystemExit(f"a PCS model is pcs, pcs-ORDERxPIECES (order 1, 2 or 4, pieces >= 1) or either with -twin, "
+                         f"got {label!r}") from None
     return order, pieces, twin
 
 

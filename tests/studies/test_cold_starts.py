@@ -191,3 +191,13 @@ def test_a_twin_ramp_past_a_near_fork_does_not_count():
         unguarded = twin_model(twin_max_extra_stages=10 ** 6).solve(actuation, loads)
     assert checks.outcome(guarded, model, fine) == "ok"
     assert checks.outcome(unguarded, model, fine) == "OFF_PATH"
+
+
+def test_pcs_model_labels():
+    assert run.pcs_label("pcs") == (2, 5, False)
+    assert run.pcs_label("pcs-twin") == (2, 5, True)
+    assert run.pcs_label("pcs-1x10") == (1, 10, False)
+    assert run.pcs_label("pcs-4x3-twin") == (4, 3, True)
+    for bad in ("pcs-3x5", "pcs-1x0", "pcs-1x", "pcs-1x10-2x5", "pcsx"):
+        with pytest.raises(SystemExit, match="a PCS model is"):
+            run.pcs_label(bad)
