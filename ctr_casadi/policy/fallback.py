@@ -101,10 +101,7 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
     that meets a fold goes on by ``_snap`` (short-circuit). Returns (z at the end of the ramp,
     reached: the unloaded solve converged and the ramp got to the full load, rootfinder calls:
     the unloaded solves and the ramps' stage solves, whether the rotation ramp ran, the fold's
-    load fraction: nan without a snap, the det sign at the end where reached: the last ramp's,
-    the load ramp's extra stage attempts: how many more than ``unrejected_stages`` it took to
-    reach the full load without a snap (inf where it did not, or the unloaded root needed the
-    rotation ramp))."""
+    load fraction: nan without a snap, the det sign at the end where reached: the last ramp's)."""
     solve = rootfinder(model, settings)
     jacobian_and_residual = solve.get_function("jac_g_x")
     corrector = rootfinder(model, settings, max_iter=settings.corrector_max_iter)
@@ -115,8 +112,7 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
               ca.MX.sym("p", p.sparsity())]
     z_s, q_s, w_s, p_s = inputs
     z_end, reached, solves, t_end, tangent, folded, sign = ramp(z_s, q_s, q_s, _unloaded(model, w_s), w_s, p_s)
-    extra = ca.if_else(reached, solves - unrejected_stages(settings), ca.inf)
-    outputs = [z_end, reached, solves, ca.MX(float("nan")), sign, extra]
+    outputs = [z_end, reached, solves, ca.MX(float("nan")), sign]
     if settings.after_fold == "snap":  # only a ramp stopped by a fold (not by its stage budget) snaps
         fold = [ca.MX.sym("z_fold", z0.sparsity()), ca.MX.sym("t_fold"), ca.MX.sym("tangent", z0.sparsity()),
                 ca.MX.sym("solves")]
@@ -124,16 +120,15 @@ def _ramped(model: ShapeModel, settings: CodegenSettings, z0, q, w, p):
         names = (model.name + "_snap_switch", model.name + "_snap_run", model.name + "_snap_skip")
         # the fold's load fraction only where the snap landed and reached the full load
         run = [snapped[0], snapped[1], fold[3] + snapped[2], ca.if_else(snapped[1], fold[1], float("nan")),
-               snapped[3], ca.MX(ca.inf)]
+               snapped[3]]
         switch = short_circuit(names, [*inputs, *fold], run, outputs, "ramped")
         outputs = list(switch(ca.logic_not(folded), *inputs, z_end, t_end, tangent, solves, *outputs))
     names = (model.name + "_ramp_switch", model.name + "_ramp_run", model.name + "_ramp_skip")
-    switch = short_circuit(names, inputs, outputs,
-                           [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan")), ca.MX(0), ca.MX(ca.inf)], "start")
-    z_end, reached, solves, fold, sign, extra = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0),
-                                                       ca.MX(0), ca.MX(float("nan")), ca.MX(0), ca.MX(ca.inf))
-    return (z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold, sign,
-            ca.if_else(rotated, ca.inf, extra))
+    switch = short_circuit(names, inputs, outputs, [inputs[0], ca.MX(0), ca.MX(0), ca.MX(float("nan")), ca.MX(0)],
+                           "start")
+    z_end, reached, solves, fold, sign = switch(ca.logic_not(free_ok), z_free, q, w, p, z_free, ca.MX(0), ca.MX(0),
+                                                ca.MX(float("nan")), ca.MX(0))
+    return z_end, ca.logic_and(free_ok, reached), free_solves + solves, rotated, fold, sign
 
 
 def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> list:
@@ -141,7 +136,7 @@ def _ramp_on_model(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) ->
     (its last stage's root test was at exactly (q, w): the end is a root there): ``_judged`` outputs,
     BRANCH_CHANGED where the unloaded solve or the ramp failed (SNAPPED where it snapped), then
     the rootfinder calls, whether the rotation ramp ran and the fold's load fraction."""
-    z_end, reached, solves, rotated, fold, sign, _ = _ramped(model, settings, z0, q, w, p)
+    z_end, reached, solves, rotated, fold, sign = _ramped(model, settings, z0, q, w, p)
     # a ramp that reached the full load ended with a root test at exactly (z_end, q, w): z_end is
     # the root, its det sign the ramp's, and neither fast_newton nor the judgement needs a Jacobian
     inputs = solve_inputs(model.graph)
@@ -168,20 +163,23 @@ def _load_ramp(model: ShapeModel, settings: CodegenSettings, z0, q, w, p) -> lis
     twin = model.continuation_model if settings.coarse_continuation else None
     if twin is None:
         return _ramp_on_model(model, settings, z0, q, w, p)
-    # the twin's ramp gets the budget a smooth ramp needs (unrejected_stages + the extra-stage
-    # limit): one that needs more would not count, so it stops there and the model's own ramp
-    # starts at once (a PCS twin ramp past a near-fork can take tens of attempts: 20 at #71)
+    # with an extra-stage limit the twin's ramp gets the budget a smooth ramp may use
+    # (unrejected_stages + the limit): a ramp that needs more has met a sharp turn of its load
+    # path and would not count, so it stops there and the model's own ramp starts at once (a PCS
+    # twin ramp past a near-fork can take tens of attempts: 20 at #71)
     limit = settings.twin_max_extra_stages if settings.twin_max_extra_stages is not None else twin.twin_extra_stage_limit
     if limit is not None:
         budget = min(unrejected_stages(settings) + limit, settings.max_continuation_solves)
         twin_settings = dataclasses.replace(settings, max_continuation_solves=budget)
     else:
         twin_settings = settings
-    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _, twin_extra = _ramped(
-        twin, twin_settings, z0, q, w, p)
+    z_coarse, coarse_reached, twin_solves, twin_rotated, twin_fold, _ = _ramped(twin, twin_settings, z0, q, w, p)
     # the polish only where it can count: the twin's ramp reached the full load (within its
-    # budget, where it has one); elsewhere the model's own ramp runs at once (short-circuit)
-    eligible = coarse_reached if limit is None else ca.logic_and(coarse_reached, twin_extra <= limit)
+    # budget), and, with a limit, without a rotation ramp or a snap; elsewhere the model's own
+    # ramp runs at once (short-circuit)
+    eligible = coarse_reached
+    if limit is not None:
+        eligible = ca.logic_and(eligible, ca.logic_not(ca.logic_or(twin_rotated, _snapped(twin_fold))))
     polished, counts = _polish(model, settings, eligible, z_coarse, q, w, p, twin_fold)
     inputs = solve_inputs(model.graph)
     names = (model.name + "_twin_switch", model.name + "_twin_fallback", model.name + "_twin_keep")
